@@ -1,0 +1,218 @@
+"""Typed run configuration and named presets.
+
+A run's configuration is a `RunConfig`. Its defaults are the paper's settings; a preset file
+(`actgen/presets/<env>/<preset>.toml`) overrides some of them for a scale (`smoke`: a test,
+`local`: a 2-core laptop in about 30 minutes, `paper`: the paper's scale), and `--set key=value`
+overrides any single field (`--set ppo.lr=3e-4`). The resolved configuration is saved with the run.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import ValidationError
+
+from actgen.errors import UserError
+from actgen.envs.create.config import CreateConfig
+from actgen.envs.gridworld.config import GridworldConfig
+from actgen.envs.recommender.config import RecommenderConfig
+from actgen.envs.stacking.config import StackingConfig
+from actgen.section import Section
+
+ENVS = ("gridworld", "recommender", "create", "stacking")
+PRESETS = ("smoke", "local", "paper")
+
+
+class EmbeddingConfig(Section):
+    """The action embedder (paper §3.2; reference §1)."""
+
+    method: Literal["hvae", "vae", "ground_truth"] = "hvae"
+    action_dim: int = 16
+    """Size of the action latent c (the embedding the policy sees)."""
+    instance_dim: int = 16
+    """Size of the per-sample latent z."""
+    encoder_dim: int = 64
+    """Hidden size of the bidirectional LSTM trajectory encoder."""
+    hidden_dim: int = 64
+    """Width of the instance networks and the decoder."""
+    statistic_dim: int = 128
+    """Width of the statistic network q(c | D)."""
+    epochs: int = 10_000
+    batch_actions: int = 128
+    samples_per_action: int = 672
+    """Samples S drawn (without replacement) from an action's dataset per training item."""
+    lr: float = 1e-3
+    grad_clamp: float = 0.5
+    """Gradients are clamped elementwise to [-grad_clamp, grad_clamp]."""
+    clusters: int = 10
+    """k of the equal-size k-means over the training embeddings."""
+    device: str = "auto"
+
+
+class PolicyConfig(Section):
+    """The utility policy (paper Eq. 2; reference §3)."""
+
+    hidden_dim: int = 64
+    action_proj_dim: int = 64
+
+
+class PPOConfig(Section):
+    """PPO and its schedule (reference §4)."""
+
+    lr: float = 1e-3
+    adam_eps: float = 1e-5
+    lr_final_fraction: float = 0.1
+    """The learning rate decays linearly to lr * lr_final_fraction over lr_env_steps."""
+    lr_env_steps: int = 40_000_000
+    total_env_steps: int = 40_000_000
+    rollout_steps: int = 512
+    gamma: float = 0.99
+    gae_lambda: float = 0.95
+    clip: float = 0.1
+    value_clip: float = 0.1
+    epochs: int = 4
+    minibatches: int = 4
+    value_coef: float = 0.5
+    entropy_coef: float = 0.05
+    max_grad_norm: float = 0.5
+    normalize_advantages: bool = True
+    normalize_observations: bool = True
+    normalize_rewards: bool = True
+    device: str = "auto"
+
+
+class SamplingConfig(Section):
+    """Which actions are available in each training episode (paper Eq. 6-7)."""
+
+    mode: Literal["clusters", "uniform", "fixed"] = "clusters"
+    set_size: int = 50
+    eval_set_size: int = 50
+    cluster_fraction: float = 0.5
+    """Fraction of the k clusters an episode's set is drawn from."""
+
+
+class ActorConfig(Section):
+    actors: int = 2
+    envs_per_actor: int = 16
+
+
+class LearnerConfig(Section):
+    max_policy_lag: int = 2
+    """Rollouts collected with weights more than this many versions old are dropped."""
+    checkpoint_every: int = 10
+    """Versions between checkpoints."""
+
+
+class EvaluatorConfig(Section):
+    every_versions: int = 25
+    val_episodes: int = 640
+    final_episodes: int = 5_000
+    envs: int = 32
+    deterministic: bool = False
+
+
+class BusConfig(Section):
+    mode: Literal["peer", "client", "router"] = "peer"
+    listen: list[str] = ["tcp/127.0.0.1:0"]
+    connect: list[str] = []
+    multicast_scouting: bool = False
+    lease_ms: int = 10_000
+    config_file: str | None = None
+    """A zenoh json5 config file (multi-host profiles in deploy/zenoh/); replaces the fields above."""
+
+
+class RunConfig(Section):
+    env: Literal["gridworld", "recommender", "create", "stacking"]
+    preset: str
+    seed: int = 1
+    method: str = "hvae-utility"
+
+    gridworld: GridworldConfig = GridworldConfig()
+    recommender: RecommenderConfig = RecommenderConfig()
+    create: CreateConfig = CreateConfig()
+    stacking: StackingConfig = StackingConfig()
+
+    embedding: EmbeddingConfig = EmbeddingConfig()
+    policy: PolicyConfig = PolicyConfig()
+    ppo: PPOConfig = PPOConfig()
+    sampling: SamplingConfig = SamplingConfig()
+    actor: ActorConfig = ActorConfig()
+    learner: LearnerConfig = LearnerConfig()
+    evaluator: EvaluatorConfig = EvaluatorConfig()
+    bus: BusConfig = BusConfig()
+
+    def env_section(self) -> Section:
+        return getattr(self, self.env)
+
+    def to_json(self) -> str:
+        return self.model_dump_json(indent=2)
+
+
+def load_config(env: str, preset: str, overrides: list[str] = (), seed: int | None = None) -> RunConfig:
+    """The resolved config of `preset` for `env`, with `key=value` overrides applied in order."""
+    if env not in ENVS:
+        raise UserError(f"unknown env {env!r}; choose one of: {', '.join(ENVS)}")
+    values = _preset_values(env, preset)
+    values.update(env=env, preset=preset)
+    if seed is not None:
+        values["seed"] = seed
+    for override in overrides:
+        _apply_override(values, override)
+    return _validate(values, f"preset {env}/{preset}")
+
+
+def load_saved_config(path: str | Path) -> RunConfig:
+    """A config saved with a run (`config.json`)."""
+    try:
+        values = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise UserError(f"no config at {path}: is it a run directory?") from None
+    except (OSError, ValueError) as error:
+        raise UserError(f"cannot read config {path}: {error}") from None
+    return _validate(values, str(path))
+
+
+def preset_names(env: str) -> list[str]:
+    folder = resources.files("actgen.presets").joinpath(env)
+    return sorted(item.name.removesuffix(".toml") for item in folder.iterdir() if item.name.endswith(".toml"))
+
+
+def _preset_values(env: str, preset: str) -> dict[str, Any]:
+    path = resources.files("actgen.presets").joinpath(env, f"{preset}.toml")
+    if not path.is_file():
+        raise UserError(f"unknown preset {preset!r} for {env}; choose one of: {', '.join(preset_names(env))}")
+    return tomllib.loads(path.read_text())
+
+
+def _apply_override(values: dict[str, Any], override: str) -> None:
+    key, separator, text = override.partition("=")
+    if not separator or not key.strip():
+        raise UserError(f"bad override {override!r}: expected key=value, such as ppo.lr=3e-4")
+    *parents, leaf = key.strip().split(".")
+    node = values
+    for part in parents:
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise UserError(f"bad override {override!r}: {part!r} is not a section")
+    node[leaf] = _parse_value(text.strip())
+
+
+def _parse_value(text: str) -> Any:
+    """A TOML value (`3`, `1e-3`, `true`, `[1, 2]`, `"a"`); anything else is taken as a string."""
+    try:
+        return tomllib.loads(f"value = {text}")["value"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _validate(values: dict[str, Any], origin: str) -> RunConfig:
+    try:
+        return RunConfig.model_validate(values)
+    except ValidationError as error:
+        first = error.errors()[0]
+        where = ".".join(str(part) for part in first["loc"])
+        raise UserError(f"bad config ({origin}): {where}: {first['msg']}") from None

@@ -1,0 +1,52 @@
+"""The grid world as actgen sees it: splits, datasets, ground-truth features, vectorised env."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from actgen.config import RunConfig
+from actgen.envs.action_sets import ActionSetSampler
+from actgen.envs.gridworld.dynamics import DIRECTION_DELTAS, NUM_ACTIONS, macro_moves
+from actgen.envs.gridworld.env import GridworldVector
+from actgen.envs.suite import EnvSuite
+from actgen.probes import gridworld as probes
+from actgen.probes.store import ActionDataset
+from actgen.splits import Splits, random_splits, reference_splits
+
+
+def ground_truth_features() -> np.ndarray:
+    """The total displacement (2) and the five per-move displacements (5 x 2) of every action: [1024, 12]."""
+    moves = DIRECTION_DELTAS[macro_moves(np.arange(NUM_ACTIONS))]  # [1024, 5, 2]
+    return np.concatenate([moves.sum(axis=1), moves.reshape(NUM_ACTIONS, -1)], axis=1).astype(np.float32)
+
+
+class GridworldSuite(EnvSuite):
+    name = "gridworld"
+    metric = "success"
+    num_actions = NUM_ACTIONS
+
+    def splits(self, run: RunConfig) -> Splits:
+        if run.gridworld.split == "reference":
+            return reference_splits("grid_rnd")
+        return random_splits(NUM_ACTIONS, 0.5, 0.25, run.seed)
+
+    def generate_datasets(self, run: RunConfig, run_dir: Path, progress: bool = True) -> None:
+        probes.generate_datasets(run.gridworld.dataset, run.seed, self._dataset_dir(run_dir), progress)
+
+    def dataset(self, run: RunConfig, run_dir: Path) -> ActionDataset:
+        return ActionDataset(self._dataset_dir(run_dir))
+
+    def ground_truth_features(self, run: RunConfig) -> np.ndarray:
+        return ground_truth_features()
+
+    def make_vector_env(self, run: RunConfig, num_envs: int, sampler: ActionSetSampler) -> GridworldVector:
+        return GridworldVector(num_envs, sampler, run.gridworld.max_steps)
+
+    @staticmethod
+    def _dataset_dir(run_dir: Path) -> Path:
+        return Path(run_dir) / "datasets" / "gridworld"
+
+
+SUITE = GridworldSuite()

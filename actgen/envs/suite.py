@@ -1,0 +1,62 @@
+"""What actgen needs from an environment, and the registry of environments by name.
+
+Each environment provides one `EnvSuite`: its actions and their splits, how its action datasets
+are made, its ground-truth action features, and its vectorised env. Suites are imported only when
+asked for, so that using the grid world never imports MuJoCo.
+"""
+
+from __future__ import annotations
+
+import importlib
+from abc import ABC, abstractmethod
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from actgen.envs.action_sets import ActionSetSampler
+from actgen.envs.vector import VectorEnv
+from actgen.errors import UserError
+from actgen.splits import Splits
+
+if TYPE_CHECKING:
+    from actgen.config import RunConfig
+    from actgen.probes.store import ActionDataset
+
+SUITES = {
+    "gridworld": "actgen.envs.gridworld.suite:SUITE",
+}
+
+
+class EnvSuite(ABC):
+    name: str
+    metric: str
+    """What `score` measures: "success", "ctr" or "height"."""
+    num_actions: int
+
+    @abstractmethod
+    def splits(self, run: RunConfig) -> Splits:
+        """The train / validation / test split of the actions (the reference split by default)."""
+
+    @abstractmethod
+    def generate_datasets(self, run: RunConfig, run_dir: Path, progress: bool = True) -> None:
+        """Write (or finish) the action datasets under `run_dir / "datasets"`."""
+
+    @abstractmethod
+    def dataset(self, run: RunConfig, run_dir: Path) -> ActionDataset:
+        """The action dataset the embedder learns from (complete; `generate_datasets` first)."""
+
+    @abstractmethod
+    def ground_truth_features(self, run: RunConfig) -> np.ndarray:
+        """Hand-made features of every action, float32 [num_actions, d] (a baseline embedding)."""
+
+    @abstractmethod
+    def make_vector_env(self, run: RunConfig, num_envs: int, sampler: ActionSetSampler) -> VectorEnv:
+        """`num_envs` environments whose episodes draw their action sets from `sampler`."""
+
+
+def get_suite(name: str) -> EnvSuite:
+    if name not in SUITES:
+        raise UserError(f"unknown env {name!r}; choose one of: {', '.join(SUITES)}")
+    module, _, attribute = SUITES[name].partition(":")
+    return getattr(importlib.import_module(module), attribute)

@@ -1,0 +1,216 @@
+"""The on-disk format of action datasets: seeded, chunked and resumable.
+
+A dataset lives in one directory:
+
+    manifest.json        what the dataset is (see `Manifest`): format version, env, sample
+                         shape and dtype, samples per action, seed and the generator's settings
+    chunk-00000.npy      samples of actions [0, chunk_actions), shape
+    chunk-00001.npy      [actions_in_chunk, samples_per_action, *sample_shape], dtype as declared
+    ...
+
+Each chunk is written to a temporary name and renamed, so a chunk file is either complete or
+absent; an interrupted generation resumes by computing only the missing chunks. Every action's
+samples come from its own random stream, `numpy.random.default_rng([seed, action_id])`, so the
+data do not depend on the chunk size or on how many workers produced them.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from tqdm import tqdm
+
+from actgen.errors import UserError
+from actgen.fileio import atomic_save_npy, atomic_write_json
+
+FORMAT = "actgen-action-dataset"
+FORMAT_VERSION = 1
+
+ChunkFunction = Callable[[np.ndarray], np.ndarray]
+"""Maps the action ids of one chunk to their samples, [len(ids), samples_per_action, *sample_shape]."""
+
+
+@dataclass(frozen=True)
+class Manifest:
+    env: str
+    kind: str
+    """What one sample is: "trajectory" (states over time), "video" or "image"."""
+    num_actions: int
+    samples_per_action: int
+    sample_shape: tuple[int, ...]
+    dtype: str
+    seed: int
+    chunk_actions: int
+    settings: dict[str, Any] = field(default_factory=dict)
+    """The generator's parameters; a dataset is only resumed under the same settings."""
+    format: str = FORMAT
+    version: int = FORMAT_VERSION
+
+    @property
+    def chunks(self) -> int:
+        return -(-self.num_actions // self.chunk_actions)
+
+    def chunk_ids(self, chunk: int) -> np.ndarray:
+        start = chunk * self.chunk_actions
+        return np.arange(start, min(start + self.chunk_actions, self.num_actions), dtype=np.int64)
+
+    def chunk_shape(self, chunk: int) -> tuple[int, ...]:
+        return (len(self.chunk_ids(chunk)), self.samples_per_action, *self.sample_shape)
+
+    def to_json(self) -> dict[str, Any]:
+        return {**asdict(self), "sample_shape": list(self.sample_shape)}
+
+    @classmethod
+    def from_json(cls, value: dict[str, Any]) -> Manifest:
+        return cls(**{**value, "sample_shape": tuple(value["sample_shape"])})
+
+
+def action_rng(seed: int, action_id: int) -> np.random.Generator:
+    """The random stream that produces one action's samples."""
+    return np.random.default_rng([seed, int(action_id)])
+
+
+def generate(
+    directory: str | Path,
+    manifest: Manifest,
+    make_chunk: ChunkFunction,
+    workers: int = 1,
+    progress: bool = True,
+) -> ActionDataset:
+    """Write every missing chunk of the dataset in `directory` and return it, opened for reading.
+
+    `make_chunk` must be picklable (a module-level function, or a `functools.partial` of one)
+    when `workers` > 1: chunks are then computed in that many spawned processes.
+    """
+    directory = Path(directory)
+    _claim(directory, manifest)
+    missing = [chunk for chunk in range(manifest.chunks) if not _chunk_is_complete(directory, manifest, chunk)]
+    bar = tqdm(
+        total=manifest.chunks,
+        initial=manifest.chunks - len(missing),
+        desc=f"{manifest.env} {manifest.kind} dataset",
+        unit="chunk",
+        disable=not progress,
+    )
+    job = partial(_write_chunk, directory, manifest, make_chunk)
+    with bar:
+        if workers > 1 and len(missing) > 1:
+            with multiprocessing.get_context("spawn").Pool(min(workers, len(missing))) as pool:
+                for _ in pool.imap_unordered(job, missing):
+                    bar.update()
+        else:
+            for chunk in missing:
+                job(chunk)
+                bar.update()
+    return ActionDataset(directory)
+
+
+class ActionDataset:
+    """A complete dataset on disk, opened read-only (chunks are memory-mapped)."""
+
+    def __init__(self, directory: str | Path):
+        self.directory = Path(directory)
+        self.manifest = read_manifest(self.directory)
+        self._chunks = [self._open_chunk(chunk) for chunk in range(self.manifest.chunks)]
+
+    @property
+    def num_actions(self) -> int:
+        return self.manifest.num_actions
+
+    def samples(self, action_id: int) -> np.ndarray:
+        """All samples of one action, [samples_per_action, *sample_shape]."""
+        chunk, offset = divmod(int(action_id), self.manifest.chunk_actions)
+        return self._chunks[chunk][offset]
+
+    def gather(self, action_ids: np.ndarray) -> np.ndarray:
+        """All samples of several actions, [len(action_ids), samples_per_action, *sample_shape]."""
+        return np.stack([self.samples(action_id) for action_id in action_ids])
+
+    def _open_chunk(self, chunk: int) -> np.ndarray:
+        path = _chunk_path(self.directory, chunk)
+        if not path.exists():
+            raise UserError(f"dataset {self.directory} is incomplete: {path.name} is missing (rerun `actgen datasets` to finish it)")
+        array = _load_chunk(path)
+        _check_chunk(path, array, self.manifest, chunk)
+        return array
+
+
+def read_manifest(directory: str | Path) -> Manifest:
+    path = Path(directory) / "manifest.json"
+    try:
+        value = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise UserError(f"no action dataset at {directory} (missing manifest.json)") from None
+    except (OSError, ValueError) as error:
+        raise UserError(f"corrupt dataset manifest {path}: {error}") from None
+    if not isinstance(value, dict) or value.get("format") != FORMAT:
+        raise UserError(f"{path} is not an actgen action-dataset manifest")
+    if value.get("version") != FORMAT_VERSION:
+        raise UserError(f"{path} has format version {value.get('version')}; this actgen reads version {FORMAT_VERSION}")
+    try:
+        return Manifest.from_json(value)
+    except TypeError as error:
+        raise UserError(f"corrupt dataset manifest {path}: {error}") from None
+
+
+def dataset_exists(directory: str | Path) -> bool:
+    """Whether `directory` holds a complete dataset (every chunk present)."""
+    directory = Path(directory)
+    if not (directory / "manifest.json").exists():
+        return False
+    manifest = read_manifest(directory)
+    return all(_chunk_path(directory, chunk).exists() for chunk in range(manifest.chunks))
+
+
+def _claim(directory: Path, manifest: Manifest) -> None:
+    """Write the manifest, or check that the one already there describes the same dataset."""
+    if (directory / "manifest.json").exists():
+        existing = read_manifest(directory)
+        if existing != manifest:
+            raise UserError(
+                f"{directory} holds a dataset made with other settings; delete it or choose another run directory"
+            )
+        return
+    atomic_write_json(directory / "manifest.json", manifest.to_json())
+
+
+def _chunk_path(directory: Path, chunk: int) -> Path:
+    return directory / f"chunk-{chunk:05d}.npy"
+
+
+def _chunk_is_complete(directory: Path, manifest: Manifest, chunk: int) -> bool:
+    path = _chunk_path(directory, chunk)
+    if not path.exists():
+        return False
+    _check_chunk(path, _load_chunk(path), manifest, chunk)
+    return True
+
+
+def _load_chunk(path: Path) -> np.ndarray:
+    try:
+        return np.load(path, mmap_mode="r", allow_pickle=False)
+    except (OSError, ValueError) as error:
+        raise UserError(f"corrupt dataset file {path}: {error} (delete it and rerun `actgen datasets` to regenerate it)") from None
+
+
+def _check_chunk(path: Path, array: np.ndarray, manifest: Manifest, chunk: int) -> None:
+    expected = manifest.chunk_shape(chunk)
+    if array.shape != expected or array.dtype != np.dtype(manifest.dtype):
+        raise UserError(
+            f"corrupt dataset file {path}: holds {array.dtype}{list(array.shape)}, expected {manifest.dtype}{list(expected)} "
+            "(delete it and rerun `actgen datasets` to regenerate it)"
+        )
+
+
+def _write_chunk(directory: Path, manifest: Manifest, make_chunk: ChunkFunction, chunk: int) -> None:
+    samples = np.ascontiguousarray(make_chunk(manifest.chunk_ids(chunk)), dtype=manifest.dtype)
+    if samples.shape != manifest.chunk_shape(chunk):
+        raise ValueError(f"chunk function returned {samples.shape}, expected {manifest.chunk_shape(chunk)}")
+    atomic_save_npy(_chunk_path(directory, chunk), samples)
