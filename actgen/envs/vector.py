@@ -51,6 +51,8 @@ class VectorEnv(ABC):
     set_size: int
     param_dim: int = 0
     """Length of the continuous parameter vector of an action (0: purely discrete actions)."""
+    stop_choice: bool = False
+    """Whether choice `set_size` (one past the set) means "stop the episode" (shape stacking)."""
     action_sets: np.ndarray
     """int64 [num_envs, set_size]: the global ids available to each env in its current episode."""
 
