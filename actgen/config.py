@@ -48,6 +48,8 @@ class EmbeddingConfig(Section):
     lr: float = 1e-3
     grad_clamp: float = 0.5
     """Gradients are clamped elementwise to [-grad_clamp, grad_clamp]."""
+    checkpoint_every: int = 100
+    """Epochs between checkpoints of the embedder's training (it resumes from the last one)."""
     clusters: int = 10
     """k of the equal-size k-means over the training embeddings."""
     device: str = "auto"

@@ -21,6 +21,7 @@ from actgen.splits import Splits
 
 if TYPE_CHECKING:
     from actgen.config import RunConfig
+    from actgen.embedding.codecs import SampleCodec
     from actgen.probes.store import ActionDataset
 
 SUITES = {
@@ -53,6 +54,18 @@ class EnvSuite(ABC):
     @abstractmethod
     def make_vector_env(self, run: RunConfig, num_envs: int, sampler: ActionSetSampler) -> VectorEnv:
         """`num_envs` environments whose episodes draw their action sets from `sampler`."""
+
+    def sample_codec(self, run: RunConfig) -> SampleCodec:
+        """How the learned embedders read this env's dataset samples."""
+        raise UserError(f"{self.name} has no learned action embedder; use --set embedding.method=ground_truth")
+
+    def embedding_quality(self, run: RunConfig, vectors: np.ndarray, splits: Splits) -> dict[str, float]:
+        """Figures of how well `vectors` describe the actions, on test actions; by default the R²
+        of a linear probe from the embeddings to the ground-truth features."""
+        from actgen.embedding.quality import linear_probe_r2
+
+        features = self.ground_truth_features(run)
+        return {"probe_r2_test": linear_probe_r2(vectors, features, splits.train, splits.test)}
 
 
 def get_suite(name: str) -> EnvSuite:

@@ -7,6 +7,8 @@ from pathlib import Path
 import numpy as np
 
 from actgen.config import RunConfig
+from actgen.embedding.codecs import GaussianFeatures, OneHotCoordinates, SampleCodec
+from actgen.embedding.quality import linear_probe_r2, nearest_neighbour_agreement
 from actgen.envs.action_sets import ActionSetSampler
 from actgen.envs.gridworld.dynamics import DIRECTION_DELTAS, NUM_ACTIONS, macro_moves
 from actgen.envs.gridworld.env import GridworldVector
@@ -43,6 +45,22 @@ class GridworldSuite(EnvSuite):
 
     def make_vector_env(self, run: RunConfig, num_envs: int, sampler: ActionSetSampler) -> GridworldVector:
         return GridworldVector(num_envs, sampler, run.gridworld.max_steps)
+
+    def sample_codec(self, run: RunConfig) -> SampleCodec:
+        size = run.gridworld.dataset.grid_size
+        if run.gridworld.encoding == "onehot":
+            return OneHotCoordinates(coordinates=2, classes=size)
+        centre = np.full(2, (size - 1) / 2, dtype=np.float32)
+        return GaussianFeatures(offset=centre, scale=centre)
+
+    def embedding_quality(self, run: RunConfig, vectors: np.ndarray, splits: Splits) -> dict[str, float]:
+        features = ground_truth_features()
+        total, moves = features[:, :2], features[:, 2:]
+        return {
+            "probe_r2_test": linear_probe_r2(vectors, total, splits.train, splits.test),
+            "probe_r2_moves_test": linear_probe_r2(vectors, moves, splits.train, splits.test),
+            "nn_same_displacement_test": nearest_neighbour_agreement(vectors, total, splits.train, splits.test),
+        }
 
     @staticmethod
     def _dataset_dir(run_dir: Path) -> Path:

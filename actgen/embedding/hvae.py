@@ -1,0 +1,139 @@
+"""The hierarchical VAE over action datasets: a Neural Statistician for trajectories (paper Eq. 1).
+
+For one action with dataset D = {x_1 .. x_S}:
+  q(c | D)       the statistic network: per-sample features, mean-pooled over D, to a Gaussian;
+  q(z | x, c)    the instance posterior of each sample, given the action latent;
+  p(z | c)       the instance prior, given the action latent;
+  p(x | z, c)    an autoregressive LSTM decoder that starts from the sample's real first state.
+The ELBO per action is  E_q(c|D)[ sum_x E_q(z|x,c) log p(x|z,c) - KL(q(z|x,c) || p(z|c)) ]
+- KL(q(c|D) || N(0, I)). An action's embedding is the mean of q(c | D) over its whole dataset.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from actgen.embedding.codecs import SampleCodec
+from actgen.embedding.networks import (
+    GaussianLayer,
+    ResidualMLP,
+    TrajectoryEncoder,
+    gaussian_kl,
+    relu_linear,
+    reparameterise,
+)
+
+
+@dataclass
+class ElboTerms:
+    """The parts of the negative ELBO, each summed over the batch and divided by its sample count."""
+
+    reconstruction: torch.Tensor
+    """Mean log-likelihood of a sample's reconstruction (higher is better)."""
+    kl_action: torch.Tensor
+    kl_instance: torch.Tensor
+
+    def loss(self, reconstruction_weight: float = 1.0) -> torch.Tensor:
+        """The training loss: KL / w - w * reconstruction (w > 1 early in training, reference §1.3)."""
+        kl = self.kl_action + self.kl_instance
+        return kl / reconstruction_weight - reconstruction_weight * self.reconstruction
+
+
+class TrajectoryDecoder(nn.Module):
+    """p(x | condition): from a trajectory's real first step, predicts each next step from the
+    previous prediction (no teacher forcing), with an LSTM cell gated by the condition vector."""
+
+    def __init__(self, codec: SampleCodec, condition_dim: int, hidden: int):
+        super().__init__()
+        self.codec = codec
+        self.condition = relu_linear(condition_dim, hidden)
+        self.step_in = relu_linear(codec.features, hidden)
+        self.step_mlp = ResidualMLP(hidden, 2)
+        self.cell = nn.LSTMCell(hidden, hidden)
+        self.out_mlp = ResidualMLP(hidden, 2)
+        self.out = nn.Linear(hidden, codec.features)
+
+    def forward(self, condition: torch.Tensor, first_step: torch.Tensor, steps: int) -> torch.Tensor:
+        """Predictions [N, steps, features] from conditions [N, C] and first steps [N, features]."""
+        context = torch.relu(self.condition(condition))
+        step, memory, predictions = first_step, None, []
+        for _ in range(steps):
+            features = self.step_mlp(torch.relu(self.step_in(step)))
+            memory = self.cell(context * features, memory)
+            prediction = self.out(self.out_mlp(memory[0]))
+            predictions.append(prediction)
+            step = self.codec.feedback(prediction)
+        return torch.stack(predictions, dim=1)
+
+
+class StatisticNetwork(nn.Module):
+    """q(c | D): a transform of each sample's features, mean-pooled over the dataset, to a Gaussian."""
+
+    def __init__(self, in_features: int, width: int, action_dim: int):
+        super().__init__()
+        self.pre_pool = nn.Sequential(relu_linear(in_features, width), nn.ReLU(), ResidualMLP(width, 2), nn.Linear(width, width))
+        self.post_pool = nn.Sequential(ResidualMLP(width, 3), nn.Linear(width, 2 * action_dim))
+
+    def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Sample features [..., S, in] to the mean and log-variance of c, each [..., action_dim]."""
+        return self.from_pooled(self.pre_pool(features).mean(dim=-2))
+
+    def from_pooled(self, pooled: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        mean, logvar = self.post_pool(pooled).chunk(2, dim=-1)
+        return mean, logvar
+
+
+class InstanceNetwork(nn.Module):
+    """A Gaussian over z from an input vector: the posterior q(z | h, c) or the prior p(z | c)."""
+
+    def __init__(self, in_features: int, hidden: int, instance_dim: int):
+        super().__init__()
+        self.body = nn.Sequential(relu_linear(in_features, hidden), nn.ReLU(), ResidualMLP(hidden, 2), ResidualMLP(hidden, 2))
+        self.head = GaussianLayer(hidden, instance_dim)
+
+    def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.head(self.body(x))
+
+
+class HierarchicalVAE(nn.Module):
+    def __init__(self, codec: SampleCodec, action_dim: int, instance_dim: int, encoder_dim: int, hidden_dim: int, statistic_dim: int):
+        super().__init__()
+        self.codec = codec
+        self.action_dim = action_dim
+        self.encoder = TrajectoryEncoder(codec.features, encoder_dim)
+        self.statistic = StatisticNetwork(encoder_dim, statistic_dim, action_dim)
+        self.posterior = InstanceNetwork(encoder_dim + action_dim, hidden_dim, instance_dim)
+        self.prior = InstanceNetwork(action_dim, hidden_dim, instance_dim)
+        self.decoder = TrajectoryDecoder(codec, instance_dim + action_dim, hidden_dim)
+
+    def elbo_terms(self, raw: torch.Tensor) -> ElboTerms:
+        """The ELBO of a batch of action datasets, raw [B actions, S samples, T steps, ...]."""
+        actions, samples, steps = raw.shape[:3]
+        x = self.codec.inputs(raw)
+        h = self.encoder(x.flatten(0, 1)).unflatten(0, (actions, samples))
+        c_mean, c_logvar = self.statistic(h)
+        c = reparameterise(c_mean, c_logvar).unsqueeze(1).expand(-1, samples, -1)
+        z_mean, z_logvar = self.posterior(torch.cat([h, c], dim=-1))
+        z = reparameterise(z_mean, z_logvar)
+        prior_mean, prior_logvar = self.prior(c)
+        condition = torch.cat([z, c], dim=-1).flatten(0, 1)
+        prediction = self.decoder(condition, x[:, :, 0].flatten(0, 1), steps - 1).unflatten(0, (actions, samples))
+        count = actions * samples
+        return ElboTerms(
+            reconstruction=self.codec.log_likelihood(prediction, raw).sum() / count,
+            kl_action=gaussian_kl(c_mean, c_logvar).sum() / count,
+            kl_instance=gaussian_kl(z_mean, z_logvar, prior_mean, prior_logvar).sum() / count,
+        )
+
+    @torch.no_grad()
+    def embed(self, raw: torch.Tensor, batch_samples: int = 4096) -> torch.Tensor:
+        """The posterior mean of c for one action's whole dataset, raw [S, T, ...]: [action_dim]."""
+        pooled = torch.zeros(self.statistic.post_pool[-1].in_features, device=raw.device)
+        for start in range(0, len(raw), batch_samples):
+            h = self.encoder(self.codec.inputs(raw[start : start + batch_samples]))
+            pooled += self.statistic.pre_pool(h).sum(dim=0)
+        mean, _ = self.statistic.from_pooled(pooled / len(raw))
+        return mean
