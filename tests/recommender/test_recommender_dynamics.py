@@ -128,3 +128,76 @@ def test_catalogue_features_append_mu_on_request():
     assert plain.shape == (10_000, 16) and with_mu.shape == (10_000, 17)
     np.testing.assert_array_equal(with_mu[:, :16], plain)
     np.testing.assert_allclose(with_mu[:, 16], products.mu, rtol=1e-6)
+
+
+TRANSITIONS = np.array([[0.74, 0.25, 0.01], [0.05, 0.94, 0.01], [0.0, 0.0, 1.0]])
+"""The spec's chain, rows and columns (organic, bandit, left)."""
+ORGANIC, BANDIT, LEFT = 0, 1, 2
+
+
+def literal_episodes(num_users: int, max_steps: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Episode lengths and CTRs of users shown random products, simulated one transition at a time.
+
+    The reference's procedure written out plainly: every user starts organic and browses until
+    bandit or left; each recommendation draws a click, one transition (a click overrides it with
+    organic), then organic transitions until bandit or left; ω drifts by N(0, (0.1·Δt)²) at each.
+    """
+    products = catalogue()
+    omega = rng.normal(size=(num_users, dynamics.LATENT_DIM))
+    state = np.full(num_users, ORGANIC)
+
+    def transition(moving: np.ndarray) -> None:
+        cumulative = TRANSITIONS[state[moving]].cumsum(axis=1)
+        state[moving] = (rng.random((moving.sum(), 1)) > cumulative).sum(axis=1)
+        dt = np.abs(rng.normal(size=(moving.sum(), 1)))
+        omega[moving] += 0.1 * dt * rng.normal(size=(moving.sum(), dynamics.LATENT_DIM))
+
+    def browse() -> None:
+        while (state == ORGANIC).any():
+            transition(state == ORGANIC)
+
+    browse()
+    playing = np.ones(num_users, dtype=bool)
+    lengths = np.zeros(num_users, dtype=np.int64)
+    clicks = np.zeros(num_users, dtype=np.int64)
+    while playing.any():
+        shown = rng.integers(0, dynamics.NUM_PRODUCTS, num_users)
+        affinity = np.einsum("nk,nk->n", products.beta[shown], omega) + products.mu[shown]
+        click = playing & (rng.random(num_users) < click_probability(affinity))
+        transition(playing)
+        state[click] = ORGANIC
+        browse()
+        lengths += playing
+        clicks += click
+        playing &= (state != LEFT) & (lengths < max_steps)
+    return lengths, clicks / lengths
+
+
+def closed_form_episodes(num_users: int, max_steps: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """The same experiment with UserDynamics."""
+    users = UserDynamics(num_users, max_steps)
+    users.reset(np.ones(num_users, dtype=bool), rng)
+    lengths = np.zeros(num_users, dtype=np.int64)
+    scores = np.zeros(num_users)
+    playing = np.ones(num_users, dtype=bool)
+    while playing.any():
+        _, terminated, truncated, _ = users.recommend(rng.integers(0, dynamics.NUM_PRODUCTS, num_users), rng)
+        ending = playing & (terminated | truncated)
+        lengths[ending], scores[ending] = users.steps[ending], users.scores()[ending]
+        playing &= ~ending
+    return lengths, scores
+
+
+def test_closed_form_sessions_match_a_transition_by_transition_simulation():
+    users, max_steps = 20_000, 60
+    literal = literal_episodes(users, max_steps, np.random.default_rng(10))
+    closed = closed_form_episodes(users, max_steps, np.random.default_rng(11))
+    for statistic in (
+        lambda lengths, scores: lengths == 1,  # mostly users who left in their opening session
+        lambda lengths, scores: lengths == max_steps,
+        lambda lengths, scores: lengths,
+        lambda lengths, scores: scores,
+    ):
+        a, b = statistic(*literal).astype(np.float64), statistic(*closed).astype(np.float64)
+        standard_error = np.sqrt(a.var() / a.size + b.var() / b.size)
+        assert abs(a.mean() - b.mean()) < 5 * standard_error
