@@ -156,7 +156,7 @@ def read_manifest(directory: str | Path) -> Manifest:
         raise UserError(f"{path} has format version {value.get('version')}; this actgen reads version {FORMAT_VERSION}")
     try:
         return Manifest.from_json(value)
-    except TypeError as error:
+    except (TypeError, KeyError) as error:
         raise UserError(f"corrupt dataset manifest {path}: {error}") from None
 
 
@@ -196,7 +196,7 @@ def _chunk_is_complete(directory: Path, manifest: Manifest, chunk: int) -> bool:
 def _load_chunk(path: Path) -> np.ndarray:
     try:
         return np.load(path, mmap_mode="r", allow_pickle=False)
-    except (OSError, ValueError) as error:
+    except (OSError, ValueError, EOFError) as error:
         raise UserError(f"corrupt dataset file {path}: {error} (delete it and rerun `actgen datasets` to regenerate it)") from None
 
 
