@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from zipfile import BadZipFile
 
 import numpy as np
 
@@ -55,7 +56,7 @@ class Splits:
         try:
             with np.load(path, allow_pickle=False) as data:
                 return cls(*(data[name].astype(np.int64) for name in SPLIT_NAMES))
-        except (OSError, KeyError, ValueError) as error:
+        except (OSError, KeyError, ValueError, TypeError, EOFError, BadZipFile) as error:
             raise UserError(f"cannot read splits {path}: {error}") from None
 
 
