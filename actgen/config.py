@@ -178,13 +178,15 @@ def load_saved_config(path: str | Path) -> RunConfig:
 
 def preset_names(env: str) -> list[str]:
     folder = resources.files("actgen.presets").joinpath(env)
+    if not folder.is_dir():
+        return []
     return sorted(item.name.removesuffix(".toml") for item in folder.iterdir() if item.name.endswith(".toml"))
 
 
 def _preset_values(env: str, preset: str) -> dict[str, Any]:
     path = resources.files("actgen.presets").joinpath(env, f"{preset}.toml")
     if not path.is_file():
-        raise UserError(f"unknown preset {preset!r} for {env}; choose one of: {', '.join(preset_names(env))}")
+        raise UserError(f"unknown preset {preset!r} for {env}; choose one of: {', '.join(preset_names(env)) or '(none yet)'}")
     return tomllib.loads(path.read_text())
 
 

@@ -2,16 +2,22 @@
 
 from typing import Literal
 
+from pydantic import Field
+
 from actgen.section import Section
+
+LARGEST_DATASET_GRID = 256
+"""Dataset positions are stored as uint8, so no coordinate may exceed 255."""
 
 
 class GridDatasetConfig(Section):
     """The empty-grid experiment that shows what each macro-action does."""
 
-    grid_size: int = 80
-    trajectories_per_action: int = 1024
-    chunk_actions: int = 64
-    workers: int = 1
+    grid_size: int = Field(80, ge=3, le=LARGEST_DATASET_GRID)
+    """Side of the empty grid, border walls included (3 is the smallest with a free cell)."""
+    trajectories_per_action: int = Field(1024, ge=1)
+    chunk_actions: int = Field(64, ge=1)
+    workers: int = Field(1, ge=1)
     """Processes that generate chunks (the grid world is fast enough for one)."""
 
 
