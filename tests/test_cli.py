@@ -1,0 +1,87 @@
+"""The `actgen` command as a user runs it (real subprocesses): it works, and bad input is one clear line."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from actgen.probes.store import ActionDataset
+
+SMALL = ["--set", "gridworld.dataset.trajectories_per_action=16"]
+USER_ERROR_EXIT = 2
+
+
+def actgen(*args: str, cwd: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "actgen.cli", *args], cwd=cwd, capture_output=True, text=True, timeout=120)
+
+
+def assert_one_line_error(result: subprocess.CompletedProcess, *fragments: str) -> None:
+    lines = result.stderr.splitlines()
+    assert result.returncode == USER_ERROR_EXIT, result.stderr
+    assert len(lines) == 1 and lines[0].startswith("actgen: error: "), result.stderr
+    for fragment in fragments:
+        assert fragment in lines[0]
+
+
+def test_datasets_command_writes_the_config_and_a_complete_dataset(tmp_path):
+    run = tmp_path / "run"
+    result = actgen("datasets", "--env", "gridworld", "--preset", "smoke", "--run", str(run), "--seed", "4", *SMALL, cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "datasets ready" in result.stdout
+    assert "chunk" in result.stderr  # the progress bar
+    saved = json.loads((run / "config.json").read_text())
+    assert (saved["env"], saved["preset"], saved["seed"]) == ("gridworld", "smoke", 4)
+    assert saved["gridworld"]["dataset"]["trajectories_per_action"] == 16
+    dataset = ActionDataset(run / "datasets" / "gridworld")
+    assert dataset.manifest.seed == 4 and dataset.samples(0).shape == (16, 6, 2)
+    # a second run finds everything done and changes nothing
+    before = {path.name: path.read_bytes() for path in (run / "datasets" / "gridworld").iterdir()}
+    again = actgen("datasets", "--env", "gridworld", "--preset", "smoke", "--run", str(run), "--seed", "4", "--quiet", *SMALL, cwd=tmp_path)
+    assert again.returncode == 0 and again.stderr == ""
+    assert {path.name: path.read_bytes() for path in (run / "datasets" / "gridworld").iterdir()} == before
+
+
+@pytest.mark.parametrize(
+    "args, fragments",
+    [
+        (["--env", "atari", "--preset", "smoke"], ["unknown env 'atari'"]),
+        (["--env", "gridworld", "--preset", "gigantic"], ["unknown preset 'gigantic'", "local, paper, smoke"]),
+        (["--env", "gridworld", "--preset", "smoke", "--set", "ppo.lr=quick"], ["ppo.lr"]),
+    ],
+    ids=["unknown-env", "unknown-preset", "bad-override"],
+)
+def test_bad_input_is_one_line_and_exit_code_2(tmp_path, args, fragments):
+    result = actgen("datasets", *args, "--run", str(tmp_path / "run"), cwd=tmp_path)
+    assert_one_line_error(result, *fragments)
+    assert not (tmp_path / "run").exists()
+
+
+def test_unwritable_run_directory(tmp_path):
+    in_the_way = tmp_path / "a-file"
+    in_the_way.write_text("not a directory")
+    result = actgen("datasets", "--env", "gridworld", "--preset", "smoke", "--run", str(in_the_way / "run"), *SMALL, cwd=tmp_path)
+    assert_one_line_error(result, "cannot write to directory", str(in_the_way / "run"))
+
+
+def test_corrupt_dataset_file(tmp_path):
+    run = tmp_path / "run"
+    command = ["datasets", "--env", "gridworld", "--preset", "smoke", "--run", str(run), "--quiet", *SMALL]
+    assert actgen(*command, cwd=tmp_path).returncode == 0
+    chunk = run / "datasets" / "gridworld" / "chunk-00004.npy"
+    chunk.write_bytes(chunk.read_bytes()[:100])
+    assert_one_line_error(actgen(*command, cwd=tmp_path), "corrupt dataset file", str(chunk))
+    chunk.unlink()
+    assert actgen(*command, cwd=tmp_path).returncode == 0
+    assert ActionDataset(run / "datasets" / "gridworld").samples(4 * 64).shape == (16, 6, 2)
+
+
+def test_changed_settings_on_an_existing_run_are_refused(tmp_path):
+    run = tmp_path / "run"
+    assert actgen("datasets", "--env", "gridworld", "--preset", "smoke", "--run", str(run), "--quiet", *SMALL, cwd=tmp_path).returncode == 0
+    other = ["--set", "gridworld.dataset.trajectories_per_action=8"]
+    result = actgen("datasets", "--env", "gridworld", "--preset", "smoke", "--run", str(run), "--quiet", *other, cwd=tmp_path)
+    assert_one_line_error(result, "other settings")
