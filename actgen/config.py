@@ -60,6 +60,8 @@ class PolicyConfig(Section):
 
     hidden_dim: int = 64
     action_proj_dim: int = 64
+    param_entropy_coef: float = 0.1
+    """Weight of the continuous parameters' entropy within the policy's entropy (reference §3.3)."""
 
 
 class PPOConfig(Section):

@@ -1,0 +1,1 @@
+"""Policies over available action sets: the utility policy of the paper (Eq. 2)."""

@@ -1,0 +1,184 @@
+"""The utility policy (paper Eq. 2; reference §3.1-3.3).
+
+    π(a | s, A) = softmax over a' in A of f(s, c_a'),   f(s, c) = w · ReLU(W_s h(s) + W_a P c + b) + b'
+
+h is a state encoder, P a linear projection of the action embedding c, and [W_s, W_a] the first
+layer of the utility network applied to the concatenation [h(s); P c]. Split into its state and
+action parts, the action part W_a P c is computed once per action (`action_keys`), not once per
+(state, action) pair. The critic sees only the state. Parameterised actions add a Beta head over
+continuous parameters in [-1, 1], conditioned on the state; envs with a stop choice add one
+logit, computed from the state, after the set's.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torch import nn
+from torch.distributions import Beta, Categorical
+
+from actgen.config import PolicyConfig
+from actgen.ppo.normalize import RunningNorm
+
+IMAGE_CHANNELS_CONV = (16, 16, 32, 32, 32)
+"""Channels of the five stride-2 3x3 convolutions of the image encoder (reference CNNBase_NEW)."""
+UTILITY_INIT_GAIN = 0.01
+"""The utility head starts near uniform over the set (reference §3.2)."""
+PARAM_EDGE = 1e-6
+"""Continuous parameters are kept this far inside the Beta's support, where its density is finite."""
+
+
+def orthogonal(layer: nn.Module, gain: float) -> nn.Module:
+    nn.init.orthogonal_(layer.weight, gain)
+    if layer.bias is not None:
+        nn.init.zeros_(layer.bias)
+    return layer
+
+
+def is_image(space: gym.spaces.Box) -> bool:
+    return space.dtype == np.uint8 and len(space.shape) == 3
+
+
+class VectorEncoder(nn.Module):
+    """Linear-Tanh-Linear-Tanh over a normalised observation vector."""
+
+    def __init__(self, features: int, hidden: int):
+        super().__init__()
+        gain = math.sqrt(2)
+        self.net = nn.Sequential(orthogonal(nn.Linear(features, hidden), gain), nn.Tanh(), orthogonal(nn.Linear(hidden, hidden), gain), nn.Tanh())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.net(x)
+
+
+class ImageEncoder(nn.Module):
+    """Five stride-2 convolutions over uint8 frames [C, H, W] scaled to [0, 1], then a linear layer."""
+
+    def __init__(self, channels: int, height: int, width: int, hidden: int):
+        super().__init__()
+        gain = nn.init.calculate_gain("relu")
+        layers, previous = [], channels
+        for out in IMAGE_CHANNELS_CONV:
+            layers += [orthogonal(nn.Conv2d(previous, out, 3, stride=2, padding=1), gain), nn.ReLU()]
+            previous = out
+        self.conv = nn.Sequential(*layers, nn.Flatten())
+        with torch.no_grad():
+            flat = self.conv(torch.zeros(1, channels, height, width)).shape[1]
+        self.out = nn.Sequential(orthogonal(nn.Linear(flat, hidden), gain), nn.ReLU())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.out(self.conv(x.float() / 255.0))
+
+
+@dataclass
+class PolicyOutput:
+    logits: torch.Tensor
+    """[B, K] utilities of the available actions (plus one stop logit where the env has one)."""
+    value: torch.Tensor
+    """[B] the critic's estimate."""
+    params: Beta | None
+    """The distribution of the continuous parameters, mapped from [0, 1] to [-1, 1]."""
+
+
+class UtilityPolicy(nn.Module):
+    def __init__(self, observation_space: gym.spaces.Box, embedding_dim: int, config: PolicyConfig,
+                 param_dim: int = 0, stop_choice: bool = False, normalize_observations: bool = True):
+        super().__init__()
+        hidden = config.hidden_dim
+        self.image = is_image(observation_space)
+        self.param_dim = param_dim
+        self.stop_choice = stop_choice
+        self.normalize_observations = normalize_observations and not self.image
+        if self.image:
+            self.actor_body = ImageEncoder(*observation_space.shape, hidden)
+            self.critic_body = ImageEncoder(*observation_space.shape, hidden)
+        else:
+            features = int(np.prod(observation_space.shape))
+            self.obs_norm = RunningNorm((features,))
+            self.actor_body = VectorEncoder(features, hidden)
+            self.critic_body = VectorEncoder(features, hidden)
+        self.critic_head = orthogonal(nn.Linear(hidden, 1), 1.0)
+        self.action_projection = orthogonal(nn.Linear(embedding_dim, config.action_proj_dim), UTILITY_INIT_GAIN)
+        self.utility_state = orthogonal(nn.Linear(hidden, hidden), UTILITY_INIT_GAIN)
+        self.utility_action = orthogonal(nn.Linear(config.action_proj_dim, hidden, bias=False), UTILITY_INIT_GAIN)
+        self.utility_out = orthogonal(nn.Linear(hidden, 1), UTILITY_INIT_GAIN)
+        if param_dim:
+            self.param_head = orthogonal(nn.Linear(hidden, 2 * param_dim), UTILITY_INIT_GAIN)
+        if stop_choice:
+            self.stop_head = orthogonal(nn.Linear(hidden, 1), UTILITY_INIT_GAIN)
+
+    def action_keys(self, embeddings: torch.Tensor) -> torch.Tensor:
+        """The action part of the utility's first layer for every action: [A, hidden]."""
+        return self.utility_action(self.action_projection(embeddings))
+
+    def prepare(self, obs: torch.Tensor) -> torch.Tensor:
+        """Observations as the encoders take them (flattened and normalised vectors, raw images)."""
+        if self.image:
+            return obs
+        flat = obs.reshape(obs.shape[0], -1)
+        return self.obs_norm(flat) if self.normalize_observations else flat.float()
+
+    def forward(self, obs: torch.Tensor, action_sets: torch.Tensor, keys: torch.Tensor) -> PolicyOutput:
+        """Utilities of `action_sets` [B, K] (global ids indexing `keys`) in states `obs` [B, ...]."""
+        x = self.prepare(obs)
+        state = self.actor_body(x)
+        hidden = torch.relu(self.utility_state(state).unsqueeze(1) + keys[action_sets])
+        logits = self.utility_out(hidden).squeeze(-1)
+        if self.stop_choice:
+            logits = torch.cat([logits, self.stop_head(state)], dim=1)
+        value = self.critic_head(self.critic_body(x)).squeeze(-1)
+        params = None
+        if self.param_dim:
+            alpha, beta = (1.0 + nn.functional.softplus(self.param_head(state))).chunk(2, dim=-1)
+            params = Beta(alpha, beta)
+        return PolicyOutput(logits, value, params)
+
+    def value(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.critic_head(self.critic_body(self.prepare(obs))).squeeze(-1)
+
+
+def log_prob_and_entropy(output: PolicyOutput, choice: torch.Tensor, params: torch.Tensor, continuous_entropy_coef: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """The log-probability of (choice, params) and the entropy (discrete + coef * continuous)."""
+    categorical = Categorical(logits=output.logits)
+    log_prob = categorical.log_prob(choice)
+    entropy = categorical.entropy()
+    if output.params is not None:
+        log_prob = log_prob + params_log_prob(output.params, params)
+        entropy = entropy + continuous_entropy_coef * output.params.entropy().sum(-1)
+    return log_prob, entropy
+
+
+def params_log_prob(distribution: Beta, params: torch.Tensor) -> torch.Tensor:
+    """log-density of parameters in [-1, 1] under a Beta on [0, 1] mapped by u -> 2u - 1."""
+    unit = ((params + 1.0) / 2.0).clamp(PARAM_EDGE, 1.0 - PARAM_EDGE)
+    return distribution.log_prob(unit).sum(-1) - params.shape[-1] * math.log(2.0)
+
+
+@torch.no_grad()
+def sample_actions(output: PolicyOutput, rng: np.random.Generator, deterministic: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(choice [B], params [B, P] in [-1, 1], log-probability [B]) drawn with `rng`.
+
+    Sampling uses the caller's numpy generator, not torch's global one, so that actors running
+    as threads of one process draw exactly what they would draw as processes.
+    """
+    probabilities = torch.softmax(output.logits.double(), dim=-1).cpu().numpy()
+    if deterministic:
+        choice = probabilities.argmax(axis=1)
+    else:
+        cumulative = probabilities.cumsum(axis=1)
+        draws = rng.random((len(probabilities), 1)) * cumulative[:, -1:]
+        choice = np.minimum((cumulative < draws).sum(axis=1), probabilities.shape[1] - 1)
+    choice_t = torch.as_tensor(choice, device=output.logits.device)
+    log_prob = Categorical(logits=output.logits).log_prob(choice_t)
+    if output.params is None:
+        return choice.astype(np.int64), np.zeros((len(choice), 0), dtype=np.float32), log_prob.cpu().numpy().astype(np.float32)
+    alpha = output.params.concentration1.double().cpu().numpy()
+    beta = output.params.concentration0.double().cpu().numpy()
+    unit = alpha / (alpha + beta) if deterministic else rng.beta(alpha, beta)
+    params = (np.clip(unit, PARAM_EDGE, 1.0 - PARAM_EDGE) * 2.0 - 1.0).astype(np.float32)
+    log_prob = log_prob + params_log_prob(output.params, torch.as_tensor(params, device=output.logits.device))
+    return choice.astype(np.int64), params, log_prob.cpu().numpy().astype(np.float32)

@@ -1,0 +1,1 @@
+"""PPO: rollouts, advantages, the clipped update and its schedule (reference §4)."""

@@ -1,0 +1,158 @@
+"""The learner's algorithm, without the bus: accept rollouts, drop stale ones, update, checkpoint."""
+
+from __future__ import annotations
+
+import io
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from actgen.config import RunConfig
+from actgen.errors import UserError
+from actgen.fileio import atomic_write_bytes
+from actgen.policy.utility import UtilityPolicy
+from actgen.ppo.gae import advantages, next_values
+from actgen.ppo.normalize import ReturnScaler
+from actgen.ppo.rollout import Rollout
+from actgen.ppo.update import Batch, linear_lr, ppo_update
+
+CHECKPOINT_FORMAT = "actgen-learner-checkpoint-1"
+
+
+@dataclass
+class UpdateReport:
+    version: int
+    env_steps: int
+    rollouts: int
+    lags: list[int]
+    stats: dict[str, float]
+
+
+class PPOLearner:
+    """Gathers rollouts into batches and trains the policy on them with PPO.
+
+    A rollout collected with weights more than `max_policy_lag` versions older than the current
+    ones is dropped and counted; the rest are corrected by the PPO ratio, which divides by the
+    behaviour log-probabilities the actor recorded.
+    """
+
+    def __init__(self, policy: UtilityPolicy, embeddings: torch.Tensor, run: RunConfig, device: torch.device):
+        self.policy = policy.to(device)
+        self.embeddings = embeddings.to(device)
+        self.run = run
+        self.config = run.ppo
+        self.device = device
+        self.optimizer = torch.optim.Adam(policy.parameters(), lr=self.config.lr, eps=self.config.adam_eps)
+        self.generator = torch.Generator().manual_seed(run.seed)
+        self.reward_scaler = ReturnScaler(self.config.gamma)
+        self.version = 0
+        self.env_steps = 0
+        self.pending: list[Rollout] = []
+        self.dropped: Counter[str] = Counter()
+
+    @property
+    def finished(self) -> bool:
+        return self.env_steps >= self.config.total_env_steps
+
+    def offer(self, rollout: Rollout) -> bool:
+        """Keep a rollout for the next update, unless it is too stale: whether it was kept."""
+        if self.version - rollout.version > self.run.learner.max_policy_lag:
+            self.dropped["stale"] += 1
+            return False
+        self.pending.append(rollout)
+        return True
+
+    def pending_env_steps(self) -> int:
+        return sum(rollout.env_steps for rollout in self.pending)
+
+    def update(self) -> UpdateReport:
+        """One PPO update on every pending rollout; the version advances by one."""
+        rollouts = sorted(self.pending, key=lambda r: (r.actor, r.sequence))
+        self.pending = []
+        batch = self._batch(rollouts)
+        for group in self.optimizer.param_groups:
+            group["lr"] = linear_lr(self.config, self.env_steps)
+        stats = ppo_update(self.policy, self.embeddings, self.optimizer, batch, self.config, self.run.policy.param_entropy_coef, self.generator)
+        stats["lr"] = self.optimizer.param_groups[0]["lr"]
+        if self.policy.normalize_observations:
+            # After the update, so that the batch was seen with the statistics the actors used.
+            self.policy.obs_norm.update(batch.obs.reshape(len(batch), -1))
+        lags = [self.version - rollout.version for rollout in rollouts]
+        self.version += 1
+        self.env_steps += sum(rollout.env_steps for rollout in rollouts)
+        return UpdateReport(self.version, self.env_steps, len(rollouts), lags, stats)
+
+    @torch.no_grad()
+    def _batch(self, rollouts: list[Rollout]) -> Batch:
+        parts = [self._transitions(rollout) for rollout in rollouts]
+        return Batch(*(torch.cat([getattr(part, name) for part in parts]) for name in Batch.__dataclass_fields__))
+
+    def _transitions(self, rollout: Rollout) -> Batch:
+        steps, envs = rollout.choice.shape
+        obs = self._tensor(rollout.obs).flatten(0, 1)
+        value = self.policy.value(obs).view(steps, envs).cpu().numpy()
+        last_value = self.policy.value(self._tensor(rollout.last_obs)).cpu().numpy()
+        truncated_value = self.policy.value(self._tensor(rollout.truncated_obs)).cpu().numpy() if len(rollout.truncated_obs) else np.zeros(0)
+        reward = rollout.reward
+        if self.config.normalize_rewards:
+            reward = self.reward_scaler.scale(rollout.actor, reward, rollout.terminated | rollout.truncated)
+        reached = next_values(value, last_value, rollout.truncated, truncated_value)
+        advantage = advantages(reward, value, reached, rollout.terminated, rollout.truncated, self.config.gamma, self.config.gae_lambda)
+        return Batch(
+            obs=obs,
+            action_sets=self._tensor(rollout.action_sets()).flatten(0, 1),
+            choice=self._tensor(rollout.choice).flatten(),
+            params=self._tensor(rollout.params).flatten(0, 1),
+            logp=self._tensor(rollout.logp).flatten(),
+            advantages=self._tensor(advantage).flatten(),
+            returns=self._tensor(advantage + value).flatten(),
+            values=self._tensor(value).flatten(),
+        )
+
+    def _tensor(self, array: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(np.asarray(array), device=self.device)
+
+    def weights(self) -> dict[str, np.ndarray]:
+        """The policy's tensors (parameters and normaliser statistics) as float32 arrays."""
+        return {name: tensor.detach().cpu().to(torch.float32).numpy() for name, tensor in self.policy.state_dict().items()}
+
+    def save_checkpoint(self, path: Path) -> None:
+        state = {
+            "format": CHECKPOINT_FORMAT,
+            "version": self.version,
+            "env_steps": self.env_steps,
+            "policy": self.policy.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "generator": self.generator.get_state(),
+            "reward_scaler": self.reward_scaler.state_dict(),
+            "dropped": dict(self.dropped),
+        }
+        buffer = io.BytesIO()
+        torch.save(state, buffer)
+        atomic_write_bytes(path, buffer.getvalue())
+
+    def load_checkpoint(self, path: Path) -> None:
+        state = load_checkpoint_state(path, self.device)
+        self.policy.load_state_dict(state["policy"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.generator.set_state(state["generator"].cpu())
+        self.reward_scaler.load_state_dict(state["reward_scaler"])
+        self.version = int(state["version"])
+        self.env_steps = int(state["env_steps"])
+        self.dropped = Counter(state["dropped"])
+
+
+def load_checkpoint_state(path: Path, device: torch.device) -> dict:
+    """A learner checkpoint's contents, or a UserError naming what is wrong with the file."""
+    try:
+        state = torch.load(path, map_location=device, weights_only=True)
+    except FileNotFoundError:
+        raise UserError(f"no checkpoint at {path}") from None
+    except Exception as error:  # torch raises many types for a damaged file
+        raise UserError(f"corrupt or truncated checkpoint {path} ({type(error).__name__}); delete it to start over") from None
+    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+        raise UserError(f"{path} is not an actgen learner checkpoint")
+    return state

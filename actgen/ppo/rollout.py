@@ -1,0 +1,110 @@
+"""Fixed-length rollouts: what an actor collects and sends, and what the learner trains on.
+
+A rollout holds T steps of N envs. Action sets are stored once each in `set_table` and
+referenced per step by `set_index`, so a rollout carries ids, not embeddings; the learner looks
+the embeddings up. `logp` are the behaviour policy's log-probabilities (for the PPO ratio under
+policy lag). Where an episode was truncated, the observation it reached is in `truncated_obs`
+(row-major over the truncated steps), so the learner can bootstrap its value.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from actgen.envs.vector import EpisodeSummary, VectorEnv
+
+Act = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+"""(observations [N, ...], action sets [N, K]) -> (choice [N], params [N, P], log-probability [N])."""
+
+
+@dataclass
+class Rollout:
+    actor: str
+    sequence: int
+    version: int
+    model_id: str
+    obs: np.ndarray
+    last_obs: np.ndarray
+    truncated_obs: np.ndarray
+    set_table: np.ndarray
+    set_index: np.ndarray
+    choice: np.ndarray
+    params: np.ndarray
+    logp: np.ndarray
+    reward: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+
+    @property
+    def env_steps(self) -> int:
+        return int(self.choice.size)
+
+    def to_body(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+    @classmethod
+    def from_body(cls, body: dict) -> Rollout:
+        return cls(**{f.name: body[f.name] for f in fields(cls)})
+
+    def action_sets(self) -> np.ndarray:
+        """The set of every step, [T, N, K]."""
+        return self.set_table[self.set_index]
+
+
+class RolloutCollector:
+    """Steps a vector env for fixed-length rollouts, carrying its state from one rollout to the next."""
+
+    def __init__(self, env: VectorEnv, steps: int, actor: str, seed: int):
+        self.env = env
+        self.steps = steps
+        self.actor = actor
+        self.sequence = 0
+        self.obs = env.reset(seed)
+
+    def collect(self, act: Act, version: int, model_id: str) -> tuple[Rollout, list[EpisodeSummary]]:
+        env, steps = self.env, self.steps
+        obs = np.empty((steps, *self.obs.shape), dtype=self.obs.dtype)
+        choice = np.empty((steps, env.num_envs), dtype=np.int64)
+        params = np.empty((steps, env.num_envs, env.param_dim), dtype=np.float32)
+        logp = np.empty((steps, env.num_envs), dtype=np.float32)
+        reward = np.empty((steps, env.num_envs), dtype=np.float32)
+        terminated = np.empty((steps, env.num_envs), dtype=bool)
+        truncated = np.empty((steps, env.num_envs), dtype=bool)
+        set_index = np.empty((steps, env.num_envs), dtype=np.int32)
+        table = list(env.action_sets.copy())
+        current = np.arange(env.num_envs, dtype=np.int32)
+        truncated_obs, episodes = [], []
+        for t in range(steps):
+            obs[t] = self.obs
+            set_index[t] = current
+            choice[t], params[t], logp[t] = act(self.obs, env.action_sets)
+            result = env.step(choice[t], params[t] if env.param_dim else None)
+            reward[t], terminated[t], truncated[t] = result.reward, result.terminated, result.truncated
+            truncated_obs.extend(result.final_obs[result.truncated])
+            for episode in result.episodes:
+                current[episode.env_index] = len(table)
+                table.append(env.action_sets[episode.env_index].copy())
+            episodes.extend(result.episodes)
+            self.obs = result.obs
+        rollout = Rollout(
+            actor=self.actor,
+            sequence=self.sequence,
+            version=version,
+            model_id=model_id,
+            obs=obs,
+            last_obs=self.obs.copy(),
+            truncated_obs=np.asarray(truncated_obs, dtype=self.obs.dtype).reshape(-1, *self.obs.shape[1:]),
+            set_table=np.stack(table),
+            set_index=set_index,
+            choice=choice,
+            params=params,
+            logp=logp,
+            reward=reward,
+            terminated=terminated,
+            truncated=truncated,
+        )
+        self.sequence += 1
+        return rollout, episodes

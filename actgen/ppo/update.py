@@ -1,0 +1,93 @@
+"""The PPO update (reference §4): clipped surrogate, clipped value loss, entropy bonus."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from actgen.config import PPOConfig
+from actgen.policy.utility import UtilityPolicy, log_prob_and_entropy
+
+
+@dataclass
+class Batch:
+    """Flattened transitions, every field [B, ...], on the learner's device."""
+
+    obs: torch.Tensor
+    action_sets: torch.Tensor
+    choice: torch.Tensor
+    params: torch.Tensor
+    logp: torch.Tensor
+    """The behaviour policy's log-probabilities, recorded by the actor."""
+    advantages: torch.Tensor
+    returns: torch.Tensor
+    values: torch.Tensor
+    """The critic's values before this update (the anchor of the value clipping)."""
+
+    def __len__(self) -> int:
+        return len(self.choice)
+
+    def subset(self, index: torch.Tensor) -> Batch:
+        return Batch(*(getattr(self, name)[index] for name in self.__dataclass_fields__))
+
+
+def linear_lr(config: PPOConfig, env_steps: int) -> float:
+    """The learning rate after `env_steps`: linear from lr to lr * lr_final_fraction over lr_env_steps."""
+    progress = min(1.0, env_steps / config.lr_env_steps)
+    return config.lr * (1.0 - (1.0 - config.lr_final_fraction) * progress)
+
+
+def ppo_losses(policy: UtilityPolicy, embeddings: torch.Tensor, batch: Batch, config: PPOConfig, param_entropy_coef: float) -> dict[str, torch.Tensor]:
+    """The loss terms of one minibatch, and the diagnostics of the ratio."""
+    output = policy(batch.obs, batch.action_sets, policy.action_keys(embeddings))
+    log_prob, entropy = log_prob_and_entropy(output, batch.choice, batch.params, param_entropy_coef)
+    log_ratio = log_prob - batch.logp
+    ratio = log_ratio.exp()
+    clipped_ratio = ratio.clamp(1.0 - config.clip, 1.0 + config.clip)
+    policy_loss = torch.max(-batch.advantages * ratio, -batch.advantages * clipped_ratio).mean()
+    value = output.value
+    clipped_value = batch.values + (value - batch.values).clamp(-config.value_clip, config.value_clip)
+    value_loss = 0.5 * torch.max((value - batch.returns) ** 2, (clipped_value - batch.returns) ** 2).mean()
+    entropy_mean = entropy.mean()
+    with torch.no_grad():
+        approx_kl = ((ratio - 1.0) - log_ratio).mean()
+        clip_fraction = ((ratio - 1.0).abs() > config.clip).float().mean()
+    return {
+        "loss": policy_loss + config.value_coef * value_loss - config.entropy_coef * entropy_mean,
+        "policy_loss": policy_loss,
+        "value_loss": value_loss,
+        "entropy": entropy_mean,
+        "approx_kl": approx_kl,
+        "clip_fraction": clip_fraction,
+    }
+
+
+def ppo_update(policy: UtilityPolicy, embeddings: torch.Tensor, optimizer: torch.optim.Optimizer, batch: Batch,
+               config: PPOConfig, param_entropy_coef: float, generator: torch.Generator) -> dict[str, float]:
+    """`config.epochs` passes over `batch` in `config.minibatches` shuffled minibatches."""
+    if config.normalize_advantages:
+        batch.advantages = (batch.advantages - batch.advantages.mean()) / (batch.advantages.std() + 1e-8)
+    sums: dict[str, float] = {}
+    steps = 0
+    for _ in range(config.epochs):
+        order = torch.randperm(len(batch), generator=generator).to(batch.choice.device)
+        for index in order.chunk(config.minibatches):
+            terms = ppo_losses(policy, embeddings, batch.subset(index), config, param_entropy_coef)
+            optimizer.zero_grad(set_to_none=True)
+            terms["loss"].backward()
+            nn.utils.clip_grad_norm_(policy.parameters(), config.max_grad_norm)
+            optimizer.step()
+            for name, value in terms.items():
+                sums[name] = sums.get(name, 0.0) + float(value.detach())
+            steps += 1
+    stats = {name: total / steps for name, total in sums.items()}
+    stats["explained_variance"] = explained_variance(batch.values, batch.returns)
+    return stats
+
+
+def explained_variance(prediction: torch.Tensor, target: torch.Tensor) -> float:
+    variance = float(target.var())
+    return 0.0 if variance == 0 else 1.0 - float((target - prediction).var()) / variance
