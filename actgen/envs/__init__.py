@@ -9,6 +9,7 @@ import gymnasium as gym
 
 GYM_IDS = {
     "actgen/Gridworld-v0": "actgen.envs.gridworld.env:GridworldEnv",
+    "actgen/Stacking-v0": "actgen.envs.stacking.env:StackingEnv",
 }
 
 for _env_id, _entry_point in GYM_IDS.items():

@@ -1,0 +1,160 @@
+"""MJCF models of shape stacking: the table scene with an episode's shapes, and one shape alone.
+
+Reference §6.2 (`stack_xml.XML`) gives the physics (time step 0.01 s, MuJoCo's default Euler
+integrator, Newton solver and pyramidal friction cones; condim 6, sliding friction 2 and
+torsional friction 2 on every shape; a matte material with emission 0.25). Three things differ on
+purpose:
+
+- Rolling friction is 0.005 m, not 0.25 m. MuJoCo resists rolling with a torque of that length
+  times the normal force, so at 0.25 m a sphere of radius 0.37 m resting on another only rolls off
+  once the contact is 34 degrees off vertical: round shapes stacked like cubes.
+
+- The original floor was a MuJoCo plane, which is infinite for collisions, so nothing could fall
+  off. Here the table is a finite block whose top is at the original floor height (z = -0.5), on a
+  room floor below it: a shape that misses the table or rolls off lands on the floor, where it
+  settles and does not count towards the tower.
+- The fixed camera looks from -y (the original looked from +y), so world x runs left to right in
+  the image, and images are the right way up (the original policy saw them upside down).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from actgen.envs.stacking.shapes import Shape, unit_mesh
+
+TIMESTEP = 0.01
+FRICTION = "2 2 0.005"
+"""Sliding, torsional and rolling friction (reference "2 2 0.25"; see above for the rolling term)."""
+CONDIM = 6
+EMISSION = 0.25
+TABLE_TOP_Z = -0.5
+"""The height of the table top (the original floor); heights are measured from it."""
+TABLE_HALF_SIZE = (2.0, 1.0, 0.5)
+"""Half extents of the table block: x from -2 to 2 holds the action range [-1, 1] and both cylinders."""
+FLOOR_Z = TABLE_TOP_Z - 2 * TABLE_HALF_SIZE[2]
+PARK_SPACING = 3.0
+"""Shapes not dropped yet wait below the floor, shape i at z = -3 (i + 1) (reference §6.3)."""
+CAMERA_POSITION = (0.0, -6.0, 1.7)
+"""The fixed camera, level, looking along +y (field of view 45 degrees): at y = 0 it sees x in
+[-2.49, 2.49] (the whole table) and z from 0.29 m below the table top to 4.69 m above it, room
+for the towers the scripted policy builds (the original: (0, 7, 2), looking along -y)."""
+LIGHT_POSITIONS = ((0.0, -4.0, 4.0), (0.0, -4.0, 1.0))
+LIGHT_DIFFUSE = 1.5
+TABLE_RGBA = "0.55 0.42 0.3 1"
+FLOOR_RGBA = "0.25 0.25 0.27 1"
+SHADOW_SIZE = 0
+"""No shadow maps: a software (llvmpipe) renderer spends 20 ms a frame on MuJoCo's default 4096 px map."""
+OFFSCREEN_SAMPLES = 4
+"""Multisampling of the offscreen buffer (MuJoCo's default), for smooth edges at 84 x 84."""
+FIXED_CAMERA = "fixed"
+HIDDEN_GROUP = 3
+"""Geoms in this group are not drawn (MuJoCo draws groups 0-2 by default)."""
+
+
+def scene_xml(shapes: Sequence[Shape], buffer_size: int) -> str:
+    """The table scene with `shapes` parked below the floor, collisions off and gravity compensated.
+
+    `buffer_size` is the side of the offscreen framebuffer (at least the largest render).
+    """
+    bodies = "\n    ".join(_parked_body(shape, slot) for slot, shape in enumerate(shapes))
+    x, y, z = TABLE_HALF_SIZE
+    lights = "\n".join(f'<light pos="{_vector(p)}" dir="0 1 0" diffuse="{LIGHT_DIFFUSE} {LIGHT_DIFFUSE} {LIGHT_DIFFUSE}"/>' for p in LIGHT_POSITIONS)
+    return f"""<mujoco model="stacking">
+  <compiler angle="radian"/>
+  <option timestep="{TIMESTEP}"/>
+  {_visual(buffer_size)}
+  <asset>
+    {_assets(shapes)}
+  </asset>
+  <worldbody>
+    {lights}
+    <camera name="{FIXED_CAMERA}" pos="{_vector(CAMERA_POSITION)}" xyaxes="1 0 0 0 0 1"/>
+    <geom name="floor" type="plane" size="10 10 0.1" pos="0 0 {FLOOR_Z}" rgba="{FLOOR_RGBA}"/>
+    <geom name="table" type="box" size="{x} {y} {z}" pos="0 0 {TABLE_TOP_Z - z}" rgba="{TABLE_RGBA}"/>
+    {bodies}
+  </worldbody>
+</mujoco>"""
+
+
+def single_shape_xml(shape: Shape, buffer_size: int) -> str:
+    """One shape at the origin, with nothing else (the action-dataset scene, reference §6.4)."""
+    return f"""<mujoco model="{shape.name}">
+  <compiler angle="radian"/>
+  {_visual(buffer_size)}
+  <asset>
+    {_assets([shape])}
+  </asset>
+  <worldbody>
+    <light pos="0 0 4" dir="0 0 -1" diffuse="0.6 0.6 0.6"/>
+    <body name="{slot_name(0)}">
+      {_geoms(shape, 0, collisions=False)}
+    </body>
+  </worldbody>
+</mujoco>"""
+
+
+def _visual(buffer_size: int) -> str:
+    return (
+        f'<visual><global offwidth="{buffer_size}" offheight="{buffer_size}"/>'
+        f'<quality shadowsize="{SHADOW_SIZE}" offsamples="{OFFSCREEN_SAMPLES}"/></visual>'
+    )
+
+
+def slot_name(slot: int) -> str:
+    """The name of the body, free joint and geom of the shape in `slot` (a shape may fill two slots)."""
+    return f"slot{slot}"
+
+
+def hull_name(slot: int) -> str:
+    """The name of the collision geom of a non-convex shape in `slot` (its geom `slot_name` is then only drawn)."""
+    return f"slot{slot}-hull"
+
+
+def _assets(shapes: Sequence[Shape]) -> str:
+    parts = []
+    for shape in {shape.id: shape for shape in shapes}.values():
+        parts.append(f'<material name="{shape.name}" rgba="{_vector(shape.rgba)}" specular="0" shininess="0" emission="{EMISSION}"/>')
+        if shape.type.primitive is None:
+            mesh = unit_mesh(shape.type.name)
+            vertices = " ".join(f"{v:.6g}" for v in (mesh.vertices * shape.scale).ravel())
+            if mesh.faces is None:
+                parts.append(f'<mesh name="{shape.name}" vertex="{vertices}"/>')
+            else:
+                faces = " ".join(str(i) for i in mesh.faces.ravel())
+                parts.append(f'<mesh name="{shape.name}" vertex="{vertices}" face="{faces}"/>')
+                parts.append(f'<mesh name="{shape.name}-hull" vertex="{vertices}"/>')
+    return "\n    ".join(parts)
+
+
+def _geoms(shape: Shape, slot: int, collisions: bool) -> str:
+    """The shape's geom; a non-convex mesh also gets an invisible massless hull that does its collisions.
+
+    MuJoCo collides a mesh as its convex hull either way, but finds only one contact point between
+    a non-convex mesh and a box, so arches and hats rocked on the table for ever.
+    """
+    rotation = f'quat="{_vector((np.cos(shape.angle / 2), 0.0, 0.0, np.sin(shape.angle / 2)))}"'
+    physics = f'condim="{CONDIM}" friction="{FRICTION}"'
+    off = 'contype="0" conaffinity="0"'
+    if shape.type.primitive is not None:
+        form = f'type="{shape.type.primitive}" size="{shape.scale:.6g} {shape.scale:.6g}"'
+        return f'<geom name="{slot_name(slot)}" {form} {rotation} material="{shape.name}" {physics} {off}/>'
+    geom = f'<geom name="{slot_name(slot)}" type="mesh" mesh="{shape.name}" {rotation} material="{shape.name}" {physics} {off}/>'
+    if unit_mesh(shape.type.name).faces is None or not collisions:
+        return geom
+    hull = f'<geom name="{hull_name(slot)}" type="mesh" mesh="{shape.name}-hull" {rotation} density="0" group="{HIDDEN_GROUP}" {physics} {off}/>'
+    return geom + hull
+
+
+def _parked_body(shape: Shape, slot: int) -> str:
+    park_z = -PARK_SPACING * (slot + 1)
+    return (
+        f'<body name="{slot_name(slot)}" pos="0 0 {park_z}" gravcomp="1">'
+        f'<freejoint name="{slot_name(slot)}"/>{_geoms(shape, slot, collisions=True)}</body>'
+    )
+
+
+def _vector(values: Sequence[float]) -> str:
+    return " ".join(f"{float(v):.6g}" for v in values)

@@ -1,0 +1,87 @@
+"""Shape stacking as actgen sees it: splits by scale, image datasets, ground-truth features, vectorised env."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from actgen.config import RunConfig
+from actgen.envs.action_sets import ActionSetSampler
+from actgen.envs.gym_vector import GymListVectorEnv
+from actgen.envs.stacking import shapes
+from actgen.envs.stacking.config import StackingConfig
+from actgen.envs.stacking.env import StackingEnv
+from actgen.envs.stacking.shapes import NUM_SHAPES, SHAPE_TYPES
+from actgen.envs.suite import EnvSuite
+from actgen.probes import stacking as probes
+from actgen.probes.store import ActionDataset
+from actgen.splits import Splits
+
+DATASET_DIR = "stacking-images"
+
+
+def scale_splits(seed: int) -> Splits:
+    """Half of each type's scales (rounded up, as the original `rnd` split) train; the rest, every
+    rotation of the other scales, is shuffled and halved, type by type, into validation and test."""
+    rng = np.random.default_rng(seed)
+    scale_of = np.array([s.scale_index for s in shapes.all_shapes()])
+    type_of = np.array([s.type_index for s in shapes.all_shapes()])
+    train, val, test = [], [], []
+    for type_index, shape_type in enumerate(SHAPE_TYPES):
+        order = rng.permutation(shape_type.scales)
+        train_scales = order[: (shape_type.scales + 1) // 2]
+        of_type = type_of == type_index
+        train.append(np.flatnonzero(of_type & np.isin(scale_of, train_scales)))
+        held_out = rng.permutation(np.flatnonzero(of_type & ~np.isin(scale_of, train_scales)))
+        val.append(held_out[: len(held_out) // 2])
+        test.append(held_out[len(held_out) // 2 :])
+    return Splits(*(np.sort(np.concatenate(part)).astype(np.int64) for part in (train, val, test)))
+
+
+def make_env(config: StackingConfig, sampler: ActionSetSampler | None = None, render_mode: str | None = None) -> StackingEnv:
+    """A `StackingEnv` with the settings of `config`."""
+    return StackingEnv(
+        action_sampler=sampler,
+        observation=config.observation,
+        frame_stack=config.frame_stack,
+        image_size=config.image_size,
+        max_drops=config.max_drops,
+        settle=config.settle,
+        render_mode=render_mode,
+    )
+
+
+def gym_action(choice: int, params: np.ndarray | None) -> dict[str, np.ndarray | int]:
+    """A `VectorEnv` choice (index into the set, or the set size for stop) and x as a `StackingEnv` action."""
+    x = np.zeros(1, dtype=np.float32) if params is None else np.asarray(params, dtype=np.float32).reshape(1)
+    return {"index": int(choice), "x": x}
+
+
+class StackingSuite(EnvSuite):
+    name = "stacking"
+    metric = "height"
+    num_actions = NUM_SHAPES
+
+    def splits(self, run: RunConfig) -> Splits:
+        return scale_splits(run.stacking.split_seed)
+
+    def generate_datasets(self, run: RunConfig, run_dir: Path, progress: bool = True) -> None:
+        probes.generate_datasets(run.stacking.dataset, run.seed, self._dataset_dir(run_dir), progress)
+
+    def dataset(self, run: RunConfig, run_dir: Path) -> ActionDataset:
+        return ActionDataset(self._dataset_dir(run_dir))
+
+    def ground_truth_features(self, run: RunConfig) -> np.ndarray:
+        return shapes.ground_truth_features()
+
+    def make_vector_env(self, run: RunConfig, num_envs: int, sampler: ActionSetSampler) -> GymListVectorEnv:
+        envs = [make_env(run.stacking, sampler) for _ in range(num_envs)]
+        return GymListVectorEnv(envs, to_gym_action=gym_action, param_dim=1, stop_choice=True)
+
+    @staticmethod
+    def _dataset_dir(run_dir: Path) -> Path:
+        return Path(run_dir) / "datasets" / DATASET_DIR
+
+
+SUITE = StackingSuite()
