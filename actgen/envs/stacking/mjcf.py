@@ -11,8 +11,9 @@ purpose:
 
 - The original floor was a MuJoCo plane, which is infinite for collisions, so nothing could fall
   off. Here the table is a finite block whose top is at the original floor height (z = -0.5), on a
-  room floor below it: a shape that misses the table or rolls off lands on the floor, where it
-  settles and does not count towards the tower.
+  room floor below it: a shape that misses the table or rolls off lands on the floor and does not
+  count towards the tower. The floor keeps the original's rolling friction, so that a ball
+  landing there stops instead of rolling away and holding every later settle to its step cap.
 - The fixed camera looks from -y (the original looked from +y), so world x runs left to right in
   the image, and images are the right way up (the original policy saw them upside down).
 """
@@ -28,6 +29,8 @@ from actgen.envs.stacking.shapes import Shape, unit_mesh
 TIMESTEP = 0.01
 FRICTION = "2 2 0.005"
 """Sliding, torsional and rolling friction (reference "2 2 0.25"; see above for the rolling term)."""
+FLOOR_FRICTION = "2 2 0.25"
+"""MuJoCo uses the larger coefficient of the two geoms in contact, so this holds whatever lands on the floor."""
 CONDIM = 6
 EMISSION = 0.25
 TABLE_TOP_Z = -0.5
@@ -72,7 +75,7 @@ def scene_xml(shapes: Sequence[Shape], buffer_size: int) -> str:
   <worldbody>
     {lights}
     <camera name="{FIXED_CAMERA}" pos="{_vector(CAMERA_POSITION)}" xyaxes="1 0 0 0 0 1"/>
-    <geom name="floor" type="plane" size="10 10 0.1" pos="0 0 {FLOOR_Z}" rgba="{FLOOR_RGBA}"/>
+    <geom name="floor" type="plane" size="10 10 0.1" pos="0 0 {FLOOR_Z}" rgba="{FLOOR_RGBA}" friction="{FLOOR_FRICTION}"/>
     <geom name="table" type="box" size="{x} {y} {z}" pos="0 0 {TABLE_TOP_Z - z}" rgba="{TABLE_RGBA}"/>
     {bodies}
   </worldbody>
@@ -124,7 +127,8 @@ def _assets(shapes: Sequence[Shape]) -> str:
                 parts.append(f'<mesh name="{shape.name}" vertex="{vertices}"/>')
             else:
                 faces = " ".join(str(i) for i in mesh.faces.ravel())
-                parts.append(f'<mesh name="{shape.name}" vertex="{vertices}" face="{faces}"/>')
+                # MuJoCo's default ("legacy") inertia overcounts the volume of a non-convex mesh.
+                parts.append(f'<mesh name="{shape.name}" vertex="{vertices}" face="{faces}" inertia="exact"/>')
                 parts.append(f'<mesh name="{shape.name}-hull" vertex="{vertices}"/>')
     return "\n    ".join(parts)
 

@@ -79,17 +79,13 @@ class Tower:
         return hull if hull >= 0 else int(self.geoms[slot])
 
     def settle(self) -> int:
-        """Step until the shapes on the table are still (or the step cap); the steps taken.
-
-        Shapes that fell off are left out: they no longer count, and a ball rolling away on the
-        floor would otherwise hold every later drop to the step cap.
-        """
+        """Step until every dropped shape is still (or the step cap); the steps taken."""
         rule = self.settle_rule
         still = 0
         for step in range(1, rule.max_steps + 1):
             mujoco.mj_step(self.model, self.data)
-            moving = self._dofs[self.on_table()]
-            still = still + 1 if np.abs(self.data.qvel[moving]).max(initial=0.0) < rule.speed_threshold else 0
+            speed = np.abs(self.data.qvel[self._dofs[self.dropped]]).max(initial=0.0)
+            still = still + 1 if speed < rule.speed_threshold else 0
             if step >= rule.min_steps and still >= rule.still_steps:
                 return step
         return rule.max_steps
