@@ -140,10 +140,14 @@ def test_reset_is_reproducible_and_draws_the_set_from_the_sampler():
     assert not np.array_equal(info_a["action_set"], info_c["action_set"])
 
 
-def test_an_action_set_of_the_wrong_size_is_refused():
+def test_an_action_set_of_the_wrong_size_and_an_index_past_stop_are_refused():
     env = StackingEnv(FixedSet(np.arange(20)), observation="state")
     with pytest.raises(ValueError):
         env.reset(seed=0, options={"action_set": np.arange(5)})
+    env.reset(seed=0)
+    for index in (-1, env.set_size + 1):
+        with pytest.raises(ValueError):
+            env.step(action(index))
 
 
 def test_render_gives_an_rgb_frame_of_the_requested_size():

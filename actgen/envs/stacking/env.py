@@ -6,7 +6,9 @@ current top of the tower and lets the simulation settle, or chooses to stop. Dro
 that was dropped already does nothing. After 10 steps, or on stop, the episode ends and the only
 reward is paid: half the mean height of the shapes high on the tower plus half the height of the
 highest one. `info["score"]` is the final tower height: the height of the highest shape's centre
-above the table top (the original `ep_final_height`).
+above the table top, the cylinders included (the original `ep_final_height`). The 10 steps are
+the task's budget, not a time limit: the reward is paid when they are spent, so the episode is
+`terminated` then, never `truncated`.
 
 The action is `{"index": Discrete(K + 1), "x": Box(-1, 1, (1,))}`: index K (one past the set)
 stops; x is the drop position in metres, the original's units.
@@ -105,7 +107,7 @@ class StackingEnv(gym.Env):
         self.frame_stack = frame_stack
         self.image_size = image_size
         self.max_drops = max_drops
-        self.settle = settle or SettleConfig()
+        self.settle_rule = settle or SettleConfig()
         self.render_mode = render_mode
         self.render_size = render_size
         self.action_space = gym.spaces.Dict(
@@ -132,7 +134,7 @@ class StackingEnv(gym.Env):
         centre = rng.uniform(*CYLINDER_CENTRE_RANGE)
         gap = rng.uniform(*CYLINDER_GAP_RANGE)
         buffer_size = max(self.image_size, self.render_size if self.render_mode else 0)
-        self.tower = Tower([cylinder, cylinder, *self.action_set], self.settle, buffer_size)
+        self.tower = Tower([cylinder, cylinder, *self.action_set], self.settle_rule, buffer_size)
         self.tower.drop(0, centre - gap / 2)
         self.tower.drop(1, centre + gap / 2)
         self._camera = fixed_camera(self.tower.model, FIXED_CAMERA)
@@ -147,6 +149,8 @@ class StackingEnv(gym.Env):
 
     def step(self, action):
         index = int(action["index"])
+        if not 0 <= index <= self.set_size:
+            raise ValueError(f"action index {index} is outside [0, {self.set_size}] ({self.set_size} stops)")
         stop = index == self.set_size
         if not stop:
             slot = SCENE_SLOTS + index
@@ -204,9 +208,8 @@ class StackingEnv(gym.Env):
         tower = self.tower
         slots = np.zeros((tower.num_slots, STATE_FEATURES), dtype=np.float32)
         slots[:, 0] = tower.dropped
-        slots[:, 1:4] = tower.centres() - [0.0, 0.0, TABLE_TOP_Z]
+        slots[:, 1:4] = np.clip(tower.centres() - [0.0, 0.0, TABLE_TOP_Z], -STATE_POSITION_BOUND, STATE_POSITION_BOUND)
         slots[:, 4:8] = tower.orientations()
-        slots[:, 1:4] = np.clip(slots[:, 1:4], -STATE_POSITION_BOUND, STATE_POSITION_BOUND)
         slots[~tower.dropped, 1:] = 0.0
         return np.append(slots.ravel(), np.float32(self.steps / self.max_drops))
 

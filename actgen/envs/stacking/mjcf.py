@@ -8,11 +8,11 @@ purpose:
 - Rolling friction is 0.005 m, not 0.25 m. MuJoCo resists rolling with a torque of that length
   times the normal force, so at 0.25 m a sphere of radius 0.37 m resting on another only rolls off
   once the contact is 34 degrees off vertical: round shapes stacked like cubes.
-
 - The original floor was a MuJoCo plane, which is infinite for collisions, so nothing could fall
-  off. Here the table is a finite block whose top is at the original floor height (z = -0.5), on a
-  room floor below it: a shape that misses the table or rolls off lands on the floor and does not
-  count towards the tower. The floor keeps the original's rolling friction, so that a ball
+  off (and its invisible walls, at x = -3 and behind at y = -4, kept shapes in view). Here the
+  table is a finite block whose top is at the original floor height (z = -0.5), on a room floor
+  below it, with no walls: a shape that misses the table or rolls off lands on the floor and does
+  not count towards the tower. The floor keeps the original's rolling friction, so that a ball
   landing there stops instead of rolling away and holding every later settle to its step cap.
 - The fixed camera looks from -y (the original looked from +y), so world x runs left to right in
   the image, and images are the right way up (the original policy saw them upside down).
@@ -50,8 +50,13 @@ TABLE_RGBA = "0.55 0.42 0.3 1"
 FLOOR_RGBA = "0.25 0.25 0.27 1"
 SHADOW_SIZE = 0
 """No shadow maps: a software (llvmpipe) renderer spends 20 ms a frame on MuJoCo's default 4096 px map."""
-OFFSCREEN_SAMPLES = 4
-"""Multisampling of the offscreen buffer (MuJoCo's default), for smooth edges at 84 x 84."""
+SCENE_SAMPLES = 0
+"""No multisampling of the table scene's frames: MuJoCo's default of 4 samples quadruples a software render's cost."""
+SHAPE_SAMPLES = 4
+"""Multisampling of the dataset's pictures, in which a small shape seen from afar covers a pixel or two."""
+FLOOR_HALF_SIZE = 10.0
+FLOOR_TILE = 2.0
+"""MuJoCo draws a plane as tiles of this size; its default of 0.1 m made the floor most of a frame's cost."""
 FIXED_CAMERA = "fixed"
 HIDDEN_GROUP = 3
 """Geoms in this group are not drawn (MuJoCo draws groups 0-2 by default)."""
@@ -68,14 +73,14 @@ def scene_xml(shapes: Sequence[Shape], buffer_size: int) -> str:
     return f"""<mujoco model="stacking">
   <compiler angle="radian"/>
   <option timestep="{TIMESTEP}"/>
-  {_visual(buffer_size)}
+  {_visual(buffer_size, SCENE_SAMPLES)}
   <asset>
     {_assets(shapes)}
   </asset>
   <worldbody>
     {lights}
     <camera name="{FIXED_CAMERA}" pos="{_vector(CAMERA_POSITION)}" xyaxes="1 0 0 0 0 1"/>
-    <geom name="floor" type="plane" size="10 10 0.1" pos="0 0 {FLOOR_Z}" rgba="{FLOOR_RGBA}" friction="{FLOOR_FRICTION}"/>
+    <geom name="floor" type="plane" size="{FLOOR_HALF_SIZE} {FLOOR_HALF_SIZE} {FLOOR_TILE}" pos="0 0 {FLOOR_Z}" rgba="{FLOOR_RGBA}" friction="{FLOOR_FRICTION}"/>
     <geom name="table" type="box" size="{x} {y} {z}" pos="0 0 {TABLE_TOP_Z - z}" rgba="{TABLE_RGBA}"/>
     {bodies}
   </worldbody>
@@ -86,7 +91,7 @@ def single_shape_xml(shape: Shape, buffer_size: int) -> str:
     """One shape at the origin, with nothing else (the action-dataset scene, reference §6.4)."""
     return f"""<mujoco model="{shape.name}">
   <compiler angle="radian"/>
-  {_visual(buffer_size)}
+  {_visual(buffer_size, SHAPE_SAMPLES)}
   <asset>
     {_assets([shape])}
   </asset>
@@ -99,10 +104,10 @@ def single_shape_xml(shape: Shape, buffer_size: int) -> str:
 </mujoco>"""
 
 
-def _visual(buffer_size: int) -> str:
+def _visual(buffer_size: int, samples: int) -> str:
     return (
         f'<visual><global offwidth="{buffer_size}" offheight="{buffer_size}"/>'
-        f'<quality shadowsize="{SHADOW_SIZE}" offsamples="{OFFSCREEN_SAMPLES}"/></visual>'
+        f'<quality shadowsize="{SHADOW_SIZE}" offsamples="{samples}"/></visual>'
     )
 
 

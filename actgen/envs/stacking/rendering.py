@@ -7,6 +7,8 @@ materials (`use_model`, a few milliseconds), once per model.
 
 from __future__ import annotations
 
+import weakref
+
 import numpy as np
 
 from actgen.envs.stacking.gl import rendering_error
@@ -18,57 +20,78 @@ MAX_SCENE_GEOMS = 256
 """Room for the decorative geoms MuJoCo adds to a scene, well above the 25 or so bodies drawn."""
 
 
+class _GLResources:
+    """An OpenGL context and the model data uploaded to it, freed together."""
+
+    def __init__(self, context: gl_context.GLContext):
+        self.gl = context
+        self.model_context: mujoco.MjrContext | None = None
+
+    def replace_model(self, model: mujoco.MjModel) -> mujoco.MjrContext:
+        self.gl.make_current()
+        self.free_model()
+        self.model_context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50.value)
+        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self.model_context)
+        return self.model_context
+
+    def free_model(self) -> None:
+        if self.model_context is not None:
+            self.model_context.free()
+            self.model_context = None
+
+    def free(self) -> None:
+        self.gl.make_current()
+        self.free_model()
+        self.gl.free()
+
+
 class SceneRenderer:
-    """Renders RGB images of `width` x `height`, upright, of whichever model was last given to `use_model`."""
+    """Renders RGB images of `width` x `height`, upright, of whichever model was last given to `use_model`.
+
+    Its OpenGL resources are freed by `close`, or when it is garbage collected, or at exit (before
+    PyOpenGL is torn down, which OSMesa's context otherwise trips over).
+    """
 
     def __init__(self, width: int, height: int):
         self.width = width
         self.height = height
         try:
-            self._gl = gl_context.GLContext(width, height)
-            self._gl.make_current()
+            context = gl_context.GLContext(width, height)
+            context.make_current()
         except Exception as error:  # the backends raise several unrelated types
             raise rendering_error(error) from None
+        self._resources = _GLResources(context)
+        self._free = weakref.finalize(self, self._resources.free)
         self._option = mujoco.MjvOption()
         self._rect = mujoco.MjrRect(0, 0, width, height)
         self._pixels = np.empty((height, width, 3), dtype=np.uint8)
         self._model: mujoco.MjModel | None = None
-        self._context: mujoco.MjrContext | None = None
         self._scene: mujoco.MjvScene | None = None
 
     def use_model(self, model: mujoco.MjModel) -> None:
         """Upload `model`'s meshes and materials; later renders draw data of this model."""
         if model.vis.global_.offwidth < self.width or model.vis.global_.offheight < self.height:
             raise ValueError(f"the model's offscreen buffer is smaller than {self.width} x {self.height}")
-        self._gl.make_current()
-        self._free_context()
-        self._context = mujoco.MjrContext(model, mujoco.mjtFontScale.mjFONTSCALE_50.value)
-        mujoco.mjr_setBuffer(mujoco.mjtFramebuffer.mjFB_OFFSCREEN.value, self._context)
+        try:
+            self._resources.replace_model(model)
+        except mujoco.FatalError as error:  # no usable OpenGL context (such as glfw without a display)
+            raise rendering_error(error) from None
         self._scene = mujoco.MjvScene(model, maxgeom=MAX_SCENE_GEOMS)
         self._model = model
 
     def render(self, data: mujoco.MjData, camera: mujoco.MjvCamera) -> np.ndarray:
         """uint8 [height, width, 3], row 0 at the top."""
-        if self._model is None:
-            raise RuntimeError("call use_model before render")
-        self._gl.make_current()
+        if self._model is None or not self._free.alive:
+            raise RuntimeError("render needs a model (use_model) and an open renderer")
+        self._resources.gl.make_current()
+        context = self._resources.model_context
         mujoco.mjv_updateScene(self._model, data, self._option, None, camera, mujoco.mjtCatBit.mjCAT_ALL.value, self._scene)
-        mujoco.mjr_render(self._rect, self._scene, self._context)
-        mujoco.mjr_readPixels(self._pixels, None, self._rect, self._context)
+        mujoco.mjr_render(self._rect, self._scene, context)
+        mujoco.mjr_readPixels(self._pixels, None, self._rect, context)
         return np.flipud(self._pixels).copy()
 
     def close(self) -> None:
-        if self._gl is None:
-            return
-        self._gl.make_current()
-        self._free_context()
-        self._gl.free()
-        self._gl = None
-
-    def _free_context(self) -> None:
-        if self._context is not None:
-            self._context.free()
-            self._context = None
+        self._free()
 
 
 def fixed_camera(model: mujoco.MjModel, name: str) -> mujoco.MjvCamera:

@@ -46,6 +46,8 @@ class Tower:
         self.dof_address = self.model.jnt_dofadr[joints]
         self._dofs = self.dof_address[:, None] + np.arange(FREE_DOFS)
         self.dropped = np.zeros(len(self.shapes), dtype=bool)
+        self.physics_steps = 0
+        """Physics steps simulated so far."""
         mujoco.mj_forward(self.model, self.data)
 
     @property
@@ -87,8 +89,9 @@ class Tower:
             speed = np.abs(self.data.qvel[self._dofs[self.dropped]]).max(initial=0.0)
             still = still + 1 if speed < rule.speed_threshold else 0
             if step >= rule.min_steps and still >= rule.still_steps:
-                return step
-        return rule.max_steps
+                break
+        self.physics_steps += step
+        return step
 
     def centres(self) -> np.ndarray:
         """World positions of the shapes' centres, [slots, 3]."""
