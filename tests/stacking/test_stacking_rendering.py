@@ -52,4 +52,4 @@ def test_a_backend_that_cannot_render_is_a_one_line_user_error(tmp_path):
     done = subprocess.run([sys.executable, *command], env=environment, capture_output=True, text=True, timeout=120)
     assert done.returncode == 2
     (message,) = [line for line in done.stderr.splitlines() if line.startswith("actgen: error:")]
-    assert "cannot render with MuJoCo (MUJOCO_GL=glfw)" in message
+    assert "cannot render with MuJoCo's glfw OpenGL backend" in message

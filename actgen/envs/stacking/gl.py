@@ -19,25 +19,25 @@ HEADLESS_BACKENDS = (("egl", "EGL"), ("osmesa", "OSMesa"))
 
 
 def choose_backend() -> str:
-    """Set `MUJOCO_GL` (and `PYOPENGL_PLATFORM`) to a headless backend unless set; the backend."""
+    """Set `MUJOCO_GL` (and `PYOPENGL_PLATFORM`) to a headless backend unless set; the backend MuJoCo will use."""
     chosen = os.environ.get("MUJOCO_GL", "").strip().lower()
     if chosen:
         return chosen
     if "mujoco" in sys.modules:
-        return "unset: mujoco was imported first"
+        return "glfw (mujoco was imported before actgen could choose a headless backend)"
     for backend, library in HEADLESS_BACKENDS:
         if ctypes.util.find_library(library):
             os.environ["MUJOCO_GL"] = backend
             os.environ.setdefault("PYOPENGL_PLATFORM", backend)
             return backend
-    return "none found"
+    return "glfw (no EGL or OSMesa library found)"
 
 
 def rendering_error(error: Exception) -> UserError:
     """The one-line error for a renderer that could not be created."""
     return UserError(
-        f"cannot render with MuJoCo (MUJOCO_GL={BACKEND}): {error}; install Mesa's EGL (apt-get install libegl1 "
-        "libegl-mesa0) or OSMesa (libosmesa6), or set MUJOCO_GL=egl or osmesa before actgen imports mujoco"
+        f"cannot render with MuJoCo's {BACKEND} OpenGL backend: {error}; install Mesa's EGL (apt-get install libegl1 "
+        "libegl-mesa0) or OSMesa (libosmesa6), or set MUJOCO_GL=egl or osmesa before anything imports mujoco"
     )
 
 

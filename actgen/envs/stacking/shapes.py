@@ -143,7 +143,7 @@ def _colours(count: int) -> list[tuple[float, float, float, float]]:
     hue = rng.uniform(0.0, 1.0, count)
     saturation = rng.uniform(*COLOUR_SATURATION, count)
     value = rng.uniform(*COLOUR_VALUE, count)
-    return [(*colorsys.hsv_to_rgb(h, s, v), 1.0) for h, s, v in zip(hue, saturation, value)]
+    return [(*(float(c) for c in colorsys.hsv_to_rgb(h, s, v)), 1.0) for h, s, v in zip(hue, saturation, value)]
 
 
 @dataclass(frozen=True)
