@@ -86,13 +86,14 @@ def test_every_shape_has_a_fixed_colour_in_the_reference_hsv_ranges():
     for s in all_shapes():
         hue, saturation, value = colorsys.rgb_to_hsv(*s.rgba[:3])
         assert 0.5 <= saturation <= 1.0 and 0.5 <= value <= 1.0 and s.rgba[3] == 1.0
+    colours = [s.rgba for s in all_shapes()]
     shapes.all_shapes.cache_clear()
-    assert [s.rgba for s in all_shapes()][:5] == [s.rgba for s in all_shapes()][:5]
-    assert len({s.rgba for s in all_shapes()}) == NUM_SHAPES
+    assert [s.rgba for s in all_shapes()] == colours, "colours are seeded, not drawn anew"
+    assert len(set(colours)) == NUM_SHAPES
 
 
 @pytest.mark.parametrize("type_name", TYPE_NAMES)
-def test_muJoCo_weighs_each_mesh_as_the_solid_it_should_be(type_name):
+def test_mujoco_weighs_each_mesh_as_the_solid_it_should_be(type_name):
     """A mass equal to density x volume means the mesh is closed, faces outward and has the intended form."""
     shape_id = shape_at(type_name, -1)
     tower = Tower([shape_id], SettleConfig(), 16)
