@@ -27,6 +27,7 @@ if TYPE_CHECKING:
 SUITES = {
     "gridworld": "actgen.envs.gridworld.suite:SUITE",
     "recommender": "actgen.envs.recommender.suite:SUITE",
+    "stacking": "actgen.envs.stacking.suite:SUITE",
 }
 
 
