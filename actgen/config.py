@@ -53,6 +53,7 @@ class EmbeddingConfig(Section):
     clusters: int = 10
     """k of the equal-size k-means over the training embeddings."""
     device: str = "auto"
+    torch_threads: int = 2
 
 
 class PolicyConfig(Section):
@@ -102,6 +103,9 @@ class SamplingConfig(Section):
 class ActorConfig(Section):
     actors: int = 2
     envs_per_actor: int = 16
+    frame_every: int = 256
+    """Steps of env 0 between rendered frames sent to the viewer (0: none)."""
+    torch_threads: int = 1
 
 
 class LearnerConfig(Section):
@@ -109,14 +113,22 @@ class LearnerConfig(Section):
     """Rollouts collected with weights more than this many versions old are dropped."""
     checkpoint_every: int = 10
     """Versions between checkpoints."""
+    rollouts_per_update: int = 0
+    """Rollouts in one PPO batch (0: one per actor)."""
+    sync: bool = False
+    """Wait for a rollout of the current version from every live actor: no policy lag."""
+    torch_threads: int = 1
 
 
 class EvaluatorConfig(Section):
     every_versions: int = 25
+    """Versions between validation runs (the best validated version is the one tested)."""
     val_episodes: int = 640
     final_episodes: int = 5_000
+    """Episodes of the final evaluation, on each of test, validation and train."""
     envs: int = 32
     deterministic: bool = False
+    torch_threads: int = 1
 
 
 class BusConfig(Section):

@@ -157,7 +157,7 @@ class RejectionCounter:
 
 
 def array_payload(array: np.ndarray) -> dict[str, Any]:
-    array = np.ascontiguousarray(array)
+    array = np.require(array, requirements="C")
     return {"dtype": array.dtype.str, "shape": list(array.shape), "data": array.tobytes()}
 
 

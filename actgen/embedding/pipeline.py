@@ -86,6 +86,7 @@ def build_embeddings(run: RunConfig, run_dir: str | Path, progress: bool = True)
 def _learn(run: RunConfig, suite: EnvSuite, dataset: ActionDataset, splits: Splits, run_dir: Path, progress: bool) -> tuple[np.ndarray, TrainingReport]:
     config = run.embedding
     device = resolve_device(config.device)
+    torch.manual_seed(run.seed)
     model = _make_model(run, suite.sample_codec(run)).to(device)
     fingerprint = _fingerprint(run, dataset)
     data = torch.from_numpy(dataset.gather(splits.train)).to(device)

@@ -78,3 +78,15 @@ class ClusterBalancedSets(ActionSetSampler):
             candidates += len(self.members[extra])
         union = np.concatenate([self.members[i] for i in chosen])
         return rng.choice(union, size=self.set_size, replace=False)
+
+
+def training_sampler(mode: str, train_ids: np.ndarray, cluster_of: np.ndarray, set_size: int, cluster_fraction: float) -> ActionSetSampler:
+    """The sampler of training episodes' sets: cluster-balanced, uniform, or the whole training
+    split every episode ("fixed": the paper's ablation without changing action sets)."""
+    if mode == "clusters":
+        return ClusterBalancedSets(train_ids, cluster_of, set_size, cluster_fraction)
+    if mode == "uniform":
+        return UniformSets(train_ids, set_size)
+    if mode == "fixed":
+        return FixedSet(train_ids)
+    raise ValueError(f"unknown sampling mode {mode!r}")

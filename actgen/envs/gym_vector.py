@@ -71,6 +71,9 @@ class GymListVectorEnv(VectorEnv):
             episodes=episodes,
         )
 
+    def render(self, index: int) -> np.ndarray | None:
+        return self.envs[index].render()
+
     def close(self) -> None:
         for env in self.envs:
             env.close()

@@ -64,6 +64,10 @@ class VectorEnv(ABC):
     def step(self, choice: np.ndarray, params: np.ndarray | None = None) -> VectorStep:
         """`choice[i]` indexes `action_sets[i]`; `params[i]` are its continuous parameters."""
 
+    def render(self, index: int) -> np.ndarray | None:
+        """An RGB image [H, W, 3] of env `index` as it is now, or None if the env cannot draw itself."""
+        return None
+
     def close(self) -> None:
         """Release what the envs hold (renderers, simulators)."""
 

@@ -3,12 +3,19 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
+from actgen.config import RunConfig
+from actgen.embedding.table import EmbeddingTable
+from actgen.envs.action_sets import UniformSets
+from actgen.envs.suite import get_suite
 from actgen.envs.vector import VectorEnv
 from actgen.policy.agent import Agent
+from actgen.policy.build import make_policy
 
 Z_95 = 1.959964
 
@@ -50,3 +57,35 @@ def _round_robin(per_env: list[list[float]], episodes: int) -> np.ndarray:
     """The first `episodes` values taken across envs in turn, each env's earliest first."""
     ordered = [values[k] for k in range(len(per_env[0])) for values in per_env]
     return np.asarray(ordered[:episodes])
+
+
+SPLIT_SEED_OFFSET = {"train": 101, "val": 202, "test": 303}
+"""Each split's episodes come from their own fixed seeds, the same for every version evaluated."""
+
+
+class SplitEvaluator:
+    """Evaluates policy weights on one split's actions, with sets of the evaluation size."""
+
+    def __init__(self, run: RunConfig, table: EmbeddingTable, device: torch.device | None = None):
+        self.run = run
+        self.suite = get_suite(run.env)
+        self.splits = table.splits
+        probe = self.make_env("val", 1)
+        self.agent = Agent(make_policy(run, probe, table.dim), np.array(table.vectors), device or torch.device("cpu"), run.seed,
+                           deterministic=run.evaluator.deterministic)
+        probe.close()
+
+    def make_env(self, split: str, num_envs: int) -> VectorEnv:
+        sampler = UniformSets(self.splits.ids(split), self.run.sampling.eval_set_size)
+        return self.suite.make_vector_env(self.run, num_envs, sampler)
+
+    def policy_tensors(self) -> dict[str, np.ndarray]:
+        return {name: tensor.cpu().numpy() for name, tensor in self.agent.policy.state_dict().items()}
+
+    def __call__(self, tensors: Mapping[str, np.ndarray], split: str, episodes: int) -> EvalResult:
+        self.agent.load_weights(tensors)
+        env = self.make_env(split, self.run.evaluator.envs)
+        try:
+            return evaluate(self.agent, env, episodes, self.run.seed * 1000 + SPLIT_SEED_OFFSET[split])
+        finally:
+            env.close()

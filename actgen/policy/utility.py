@@ -32,8 +32,8 @@ PARAM_EDGE = 1e-6
 """Continuous parameters are kept this far inside the Beta's support, where its density is finite."""
 
 
-def orthogonal(layer: nn.Module, gain: float) -> nn.Module:
-    nn.init.orthogonal_(layer.weight, gain)
+def orthogonal(layer: nn.Module, gain: float, generator: torch.Generator) -> nn.Module:
+    nn.init.orthogonal_(layer.weight, gain, generator=generator)
     if layer.bias is not None:
         nn.init.zeros_(layer.bias)
     return layer
@@ -46,10 +46,12 @@ def is_image(space: gym.spaces.Box) -> bool:
 class VectorEncoder(nn.Module):
     """Linear-Tanh-Linear-Tanh over a normalised observation vector."""
 
-    def __init__(self, features: int, hidden: int):
+    def __init__(self, features: int, hidden: int, generator: torch.Generator):
         super().__init__()
         gain = math.sqrt(2)
-        self.net = nn.Sequential(orthogonal(nn.Linear(features, hidden), gain), nn.Tanh(), orthogonal(nn.Linear(hidden, hidden), gain), nn.Tanh())
+        self.net = nn.Sequential(
+            orthogonal(nn.Linear(features, hidden), gain, generator), nn.Tanh(), orthogonal(nn.Linear(hidden, hidden), gain, generator), nn.Tanh()
+        )
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.net(x)
@@ -58,17 +60,17 @@ class VectorEncoder(nn.Module):
 class ImageEncoder(nn.Module):
     """Five stride-2 convolutions over uint8 frames [C, H, W] scaled to [0, 1], then a linear layer."""
 
-    def __init__(self, channels: int, height: int, width: int, hidden: int):
+    def __init__(self, channels: int, height: int, width: int, hidden: int, generator: torch.Generator):
         super().__init__()
         gain = nn.init.calculate_gain("relu")
         layers, previous = [], channels
         for out in IMAGE_CHANNELS_CONV:
-            layers += [orthogonal(nn.Conv2d(previous, out, 3, stride=2, padding=1), gain), nn.ReLU()]
+            layers += [orthogonal(nn.Conv2d(previous, out, 3, stride=2, padding=1), gain, generator), nn.ReLU()]
             previous = out
         self.conv = nn.Sequential(*layers, nn.Flatten())
         with torch.no_grad():
             flat = self.conv(torch.zeros(1, channels, height, width)).shape[1]
-        self.out = nn.Sequential(orthogonal(nn.Linear(flat, hidden), gain), nn.ReLU())
+        self.out = nn.Sequential(orthogonal(nn.Linear(flat, hidden), gain, generator), nn.ReLU())
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.out(self.conv(x.float() / 255.0))
@@ -85,31 +87,35 @@ class PolicyOutput:
 
 
 class UtilityPolicy(nn.Module):
+    """Every parameter is initialised from its own generator seeded with `seed`, so that policies
+    built in different threads of one process start identical."""
+
     def __init__(self, observation_space: gym.spaces.Box, embedding_dim: int, config: PolicyConfig,
-                 param_dim: int = 0, stop_choice: bool = False, normalize_observations: bool = True):
+                 param_dim: int = 0, stop_choice: bool = False, normalize_observations: bool = True, seed: int = 0):
         super().__init__()
         hidden = config.hidden_dim
+        g = torch.Generator().manual_seed(seed)
         self.image = is_image(observation_space)
         self.param_dim = param_dim
         self.stop_choice = stop_choice
         self.normalize_observations = normalize_observations and not self.image
         if self.image:
-            self.actor_body = ImageEncoder(*observation_space.shape, hidden)
-            self.critic_body = ImageEncoder(*observation_space.shape, hidden)
+            self.actor_body = ImageEncoder(*observation_space.shape, hidden, g)
+            self.critic_body = ImageEncoder(*observation_space.shape, hidden, g)
         else:
             features = int(np.prod(observation_space.shape))
             self.obs_norm = RunningNorm((features,))
-            self.actor_body = VectorEncoder(features, hidden)
-            self.critic_body = VectorEncoder(features, hidden)
-        self.critic_head = orthogonal(nn.Linear(hidden, 1), 1.0)
-        self.action_projection = orthogonal(nn.Linear(embedding_dim, config.action_proj_dim), UTILITY_INIT_GAIN)
-        self.utility_state = orthogonal(nn.Linear(hidden, hidden), UTILITY_INIT_GAIN)
-        self.utility_action = orthogonal(nn.Linear(config.action_proj_dim, hidden, bias=False), UTILITY_INIT_GAIN)
-        self.utility_out = orthogonal(nn.Linear(hidden, 1), UTILITY_INIT_GAIN)
+            self.actor_body = VectorEncoder(features, hidden, g)
+            self.critic_body = VectorEncoder(features, hidden, g)
+        self.critic_head = orthogonal(nn.Linear(hidden, 1), 1.0, g)
+        self.action_projection = orthogonal(nn.Linear(embedding_dim, config.action_proj_dim), UTILITY_INIT_GAIN, g)
+        self.utility_state = orthogonal(nn.Linear(hidden, hidden), UTILITY_INIT_GAIN, g)
+        self.utility_action = orthogonal(nn.Linear(config.action_proj_dim, hidden, bias=False), UTILITY_INIT_GAIN, g)
+        self.utility_out = orthogonal(nn.Linear(hidden, 1), UTILITY_INIT_GAIN, g)
         if param_dim:
-            self.param_head = orthogonal(nn.Linear(hidden, 2 * param_dim), UTILITY_INIT_GAIN)
+            self.param_head = orthogonal(nn.Linear(hidden, 2 * param_dim), UTILITY_INIT_GAIN, g)
         if stop_choice:
-            self.stop_head = orthogonal(nn.Linear(hidden, 1), UTILITY_INIT_GAIN)
+            self.stop_head = orthogonal(nn.Linear(hidden, 1), UTILITY_INIT_GAIN, g)
 
     def action_keys(self, embeddings: torch.Tensor) -> torch.Tensor:
         """The action part of the utility's first layer for every action: [A, hidden]."""

@@ -26,6 +26,7 @@ CHECKPOINT_FORMAT = "actgen-learner-checkpoint-1"
 class UpdateReport:
     version: int
     env_steps: int
+    batch_env_steps: int
     rollouts: int
     lags: list[int]
     stats: dict[str, float]
@@ -81,9 +82,10 @@ class PPOLearner:
             # After the update, so that the batch was seen with the statistics the actors used.
             self.policy.obs_norm.update(batch.obs.reshape(len(batch), -1))
         lags = [self.version - rollout.version for rollout in rollouts]
+        batch_env_steps = sum(rollout.env_steps for rollout in rollouts)
         self.version += 1
-        self.env_steps += sum(rollout.env_steps for rollout in rollouts)
-        return UpdateReport(self.version, self.env_steps, len(rollouts), lags, stats)
+        self.env_steps += batch_env_steps
+        return UpdateReport(self.version, self.env_steps, batch_env_steps, len(rollouts), lags, stats)
 
     @torch.no_grad()
     def _batch(self, rollouts: list[Rollout]) -> Batch:
@@ -113,7 +115,7 @@ class PPOLearner:
         )
 
     def _tensor(self, array: np.ndarray) -> torch.Tensor:
-        return torch.as_tensor(np.asarray(array), device=self.device)
+        return torch.from_numpy(np.array(array)).to(self.device)
 
     def weights(self) -> dict[str, np.ndarray]:
         """The policy's tensors (parameters and normaliser statistics) as float32 arrays."""

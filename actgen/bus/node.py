@@ -1,0 +1,170 @@
+"""A service's presence on the bus: liveliness, publishers, inboxes, latest-value servers, metrics.
+
+Subscribers and queryables get channels, never callbacks: the service's own threads make every
+zenoh call (reference libraries.md B4). Every message that arrives is decoded against its schema;
+rejections are counted by reason and published with the service's metrics.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from typing import Any
+
+import zenoh
+
+from actgen.bus import schemas
+from actgen.bus.codec import Context, Rejected, RejectionCounter, Schema, decode, encode
+from actgen.bus.keys import Keys
+
+POLL_SECONDS = 0.002
+"""How long a waiting loop sleeps between looks at its channels."""
+
+
+class Node:
+    def __init__(self, session: zenoh.Session, run_id: str, service: str, instance: str):
+        self.session = session
+        self.keys = Keys(run_id)
+        self.service = service
+        self.instance = instance
+        self.rejections = RejectionCounter(f"{service}/{instance}")
+        self.token = session.liveliness().declare_token(self.keys.alive(service, instance))
+        self._metrics = session.declare_publisher(self.keys.metrics(service, instance))
+        self._servers: list[LatestServer] = []
+        self._control = self.inbox(self.keys.control, schemas.CONTROL)
+        self.stop_requested = False
+
+    def publisher(self, key: str, reliable: bool = False) -> zenoh.Publisher:
+        """A publisher; `reliable` ones block under congestion instead of dropping (rollouts)."""
+        if reliable:
+            return self.session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE)
+        return self.session.declare_publisher(key)
+
+    def inbox(self, key: str, schema: Schema, capacity: int = 256, latest_only: bool = False) -> Inbox:
+        """Messages of `schema` on `key`, queued in a channel (a ring of `capacity` if latest_only)."""
+        handler = zenoh.handlers.RingChannel(capacity) if latest_only else zenoh.handlers.FifoChannel(capacity)
+        return Inbox(self, self.session.declare_subscriber(key, handler), schema)
+
+    def serve_latest(self, key: str) -> LatestServer:
+        """Answer queries on `key` with the latest payload given to `update` (late joiners)."""
+        server = LatestServer(self.session.declare_queryable(key, zenoh.handlers.FifoChannel(64)))
+        self._servers.append(server)
+        return server
+
+    def fetch_latest(self, key: str, schema: Schema, context: Context | None = None, timeout: float = 5.0) -> dict[str, Any] | None:
+        """The latest value a queryable serves on `key`, decoded; None if none answered."""
+        for reply in self.session.get(key, zenoh.handlers.FifoChannel(16), timeout=timeout):
+            if reply.ok is None:
+                continue
+            try:
+                return decode(reply.ok.payload.to_bytes(), schema, context)
+            except Rejected as rejected:
+                self.rejections.add(rejected, key)
+        return None
+
+    def wait_for(self, fetch: Callable[[], Any], what: str, timeout: float | None = None, retry_seconds: float = 0.5) -> Any:
+        """Call `fetch` until it returns something, a stop is requested (None) or `timeout` passes."""
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while not self.check_stop():
+            value = fetch()
+            if value is not None:
+                return value
+            if deadline is not None and time.monotonic() > deadline:
+                raise TimeoutError(f"{self.service}/{self.instance}: no {what} after {timeout} s")
+            time.sleep(retry_seconds)
+        return None
+
+    def check_stop(self) -> bool:
+        """Whether a stop was requested on the control key (or by `request_stop`)."""
+        if self._control.drain():
+            self.stop_requested = True
+        return self.stop_requested
+
+    def request_stop(self) -> None:
+        self.stop_requested = True
+
+    def publish_metrics(self, step: int, values: dict[str, float]) -> None:
+        body = {"service": self.service, "instance": self.instance, "step": step, "time": time.time(),
+                "values": {**values, **self.rejections.metrics()}}
+        self._metrics.put(encode(schemas.METRICS, body))
+
+    def watch(self, service: str) -> Liveliness:
+        """The live instances of `service`, from their liveliness tokens."""
+        return Liveliness(self.session, self.keys.alive(service, "*"))
+
+    def close(self) -> None:
+        for server in self._servers:
+            server.close()
+        self.token.undeclare()
+
+
+class Inbox:
+    """Decoded messages of one schema from a subscriber's channel."""
+
+    def __init__(self, node: Node, subscriber: zenoh.Subscriber, schema: Schema):
+        self.node = node
+        self.subscriber = subscriber
+        self.schema = schema
+
+    def drain(self, context: Context | None = None, limit: int | None = None) -> list[tuple[str, dict[str, Any]]]:
+        """Every valid message waiting now (at most `limit`), as (key, body); invalid ones are counted."""
+        messages = []
+        while limit is None or len(messages) < limit:
+            sample = self.subscriber.try_recv()
+            if sample is None:
+                break
+            key = str(sample.key_expr)
+            try:
+                messages.append((key, decode(sample.payload.to_bytes(), self.schema, context)))
+            except Rejected as rejected:
+                self.node.rejections.add(rejected, key)
+        return messages
+
+
+class LatestServer:
+    """A queryable answering with the latest payload, served from its own thread."""
+
+    def __init__(self, queryable: zenoh.Queryable):
+        self.queryable = queryable
+        self.payload: bytes | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._serve, name="latest-server", daemon=True)
+        self._thread.start()
+
+    def update(self, payload: bytes) -> None:
+        self.payload = payload
+
+    def _serve(self) -> None:
+        while not self._stop.is_set():
+            query = self.queryable.try_recv()
+            if query is None:
+                time.sleep(POLL_SECONDS)
+                continue
+            with query:
+                if self.payload is not None:
+                    query.reply(query.key_expr, self.payload)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join()
+        self.queryable.undeclare()
+
+
+class Liveliness:
+    """Which instances of a service hold a liveliness token, updated by `poll`."""
+
+    def __init__(self, session: zenoh.Session, key: str):
+        self.subscriber = session.liveliness().declare_subscriber(key, zenoh.handlers.FifoChannel(256), history=True)
+        self.alive: set[str] = set()
+        self.departed: list[str] = []
+
+    def poll(self) -> set[str]:
+        while (sample := self.subscriber.try_recv()) is not None:
+            instance = str(sample.key_expr).rsplit("/", 1)[-1]
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.alive.add(instance)
+            elif instance in self.alive:
+                self.alive.discard(instance)
+                self.departed.append(instance)
+        return self.alive

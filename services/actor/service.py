@@ -1,0 +1,121 @@
+"""The actor's loop: pick up newer weights between rollouts, collect, publish."""
+
+from __future__ import annotations
+
+import time
+import zlib
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from actgen.bus import schemas
+from actgen.bus.codec import encode
+from actgen.bus.node import POLL_SECONDS, Node
+from actgen.config import RunConfig
+from actgen.devices import resolve_device
+from actgen.envs.action_sets import training_sampler
+from actgen.envs.suite import get_suite
+from actgen.envs.vector import EpisodeSummary
+from actgen.policy.agent import Agent
+from actgen.policy.build import make_policy
+from actgen.ppo.rollout import RolloutCollector
+from services.common import fetch_embeddings, weights_context
+
+
+def actor_seed(run_seed: int, instance: str) -> int:
+    """A seed of its own for each actor, stable across restarts."""
+    return zlib.crc32(f"{run_seed}/{instance}".encode())
+
+
+class ActorService:
+    def __init__(self, node: Node, run: RunConfig, run_dir: Path, instance: str):
+        self.node, self.run_config, self.instance = node, run, instance
+
+    def run(self) -> None:
+        run, node = self.run_config, self.node
+        suite = get_suite(run.env)
+        table = fetch_embeddings(node, suite.num_actions)
+        if table is None:
+            return
+        splits = table.splits
+        sampler = training_sampler(run.sampling.mode, splits.train, table.cluster[splits.train], run.sampling.set_size, run.sampling.cluster_fraction)
+        self.env = suite.make_vector_env(run, run.actor.envs_per_actor, sampler)
+        seed = actor_seed(run.seed, self.instance)
+        self.agent = Agent(make_policy(run, self.env, table.dim), np.array(table.vectors), resolve_device("cpu"), seed)
+        self.model_id = table.model_id
+        self.tensors = {name: tensor.numpy() for name, tensor in self.agent.policy.state_dict().items()}
+        self.weights = node.inbox(node.keys.weights, schemas.WEIGHTS, capacity=2, latest_only=True)
+        self.version, self.final, self.latency = -1, False, 0.0
+        latest = node.wait_for(lambda: node.fetch_latest(node.keys.weights, schemas.WEIGHTS, weights_context(self.model_id, self.tensors)), "weights")
+        if latest is None:
+            return
+        self._adopt(latest)
+        self._loop(RolloutCollector(self.env, run.ppo.rollout_steps, self.instance, seed))
+        self.env.close()
+
+    def _loop(self, collector: RolloutCollector) -> None:
+        node = self.node
+        rollouts = node.publisher(node.keys.rollouts(self.instance), reliable=True)
+        episodes = node.publisher(node.keys.episodes(self.instance))
+        self.frames = node.publisher(node.keys.frames(self.instance))
+        self.steps_taken = 0
+        collected_version = -1
+        started, steps = time.perf_counter(), 0
+        while not node.check_stop():
+            self._pick_up_weights()
+            if self.final:
+                break
+            if self.run_config.learner.sync and self.version <= collected_version:
+                time.sleep(POLL_SECONDS)
+                continue
+            rollout, finished = collector.collect(self._act, self.version, self.model_id)
+            collected_version = rollout.version
+            rollouts.put(encode(schemas.ROLLOUT, rollout.to_body()))
+            for episode in finished:
+                episodes.put(encode(schemas.EPISODE, self._episode_body(episode)))
+            steps += rollout.env_steps
+            node.publish_metrics(collector.sequence, self._metrics(finished, steps / (time.perf_counter() - started)))
+
+    def _act(self, obs: np.ndarray, action_sets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        choice, params, log_prob = self.agent.act(obs, action_sets)
+        every = self.run_config.actor.frame_every
+        if every and self.steps_taken % every == 0:
+            self._send_frame(action_sets[0], int(choice[0]), params[0])
+        self.steps_taken += 1
+        return choice, params, log_prob
+
+    def _pick_up_weights(self) -> None:
+        for _, body in self.weights.drain(weights_context(self.model_id, self.tensors, current_version=self.version)):
+            if body["version"] > self.version:
+                self._adopt(body)
+
+    def _adopt(self, body: dict) -> None:
+        self.agent.load_weights(body["tensors"])
+        self.version = body["version"]
+        self.final = body["final"]
+        self.latency = max(0.0, time.time() - body["published_at"])
+
+    def _episode_body(self, episode: EpisodeSummary) -> dict:
+        return {"actor": self.instance, "version": self.version, "env_index": episode.env_index,
+                "episode_return": episode.episode_return, "score": episode.score, "length": episode.length,
+                "action_set": episode.action_set}
+
+    def _send_frame(self, action_set: np.ndarray, choice: int, params: np.ndarray) -> None:
+        """Env 0 as it is when the agent makes its choice, with the choice and the available set."""
+        image = self.env.render(0)
+        if image is None:
+            return
+        self.frames.put(encode(schemas.FRAME, {
+            "actor": self.instance, "version": self.version, "env_index": 0, "step": self.steps_taken,
+            "image": image, "action_set": action_set, "choice": choice, "params": params,
+        }))
+
+    def _metrics(self, finished: list[EpisodeSummary], steps_per_second: float) -> dict[str, float]:
+        values = {"steps_per_second": steps_per_second, "version": float(self.version), "weights_latency_ms": 1000.0 * self.latency,
+                  "episodes": float(len(finished))}
+        if finished:
+            values["episode_return"] = float(np.mean([e.episode_return for e in finished]))
+            values["score"] = float(np.mean([e.score for e in finished]))
+            values["episode_length"] = float(np.mean([e.length for e in finished]))
+        return values

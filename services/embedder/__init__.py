@@ -1,0 +1,1 @@
+"""The embedder: builds (or loads) the run's action embeddings and serves them on the bus."""

@@ -1,0 +1,33 @@
+"""Publishes the embeddings once they are built, and answers late joiners from a queryable."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from actgen.bus import schemas
+from actgen.bus.codec import encode
+from actgen.bus.node import POLL_SECONDS, Node
+from actgen.config import RunConfig
+from actgen.embedding.pipeline import build_embeddings
+from actgen.embedding.table import EmbeddingTable
+
+
+def embeddings_body(table: EmbeddingTable, env: str) -> dict:
+    return {"env": env, "method": table.method, "model_id": table.model_id, "ids": table.ids,
+            "vectors": table.vectors, "split": table.split, "cluster": table.cluster}
+
+
+class EmbedderService:
+    def __init__(self, node: Node, run: RunConfig, run_dir: Path, instance: str):
+        self.node, self.run_config, self.run_dir = node, run, run_dir
+
+    def run(self) -> None:
+        table = build_embeddings(self.run_config, self.run_dir, progress=False)
+        payload = encode(schemas.EMBEDDINGS, embeddings_body(table, self.run_config.env))
+        server = self.node.serve_latest(self.node.keys.embeddings)
+        server.update(payload)
+        self.node.publisher(self.node.keys.embeddings, reliable=True).put(payload)
+        self.node.publish_metrics(0, {"actions": float(len(table.ids)), "dim": float(table.dim)})
+        while not self.node.check_stop():
+            time.sleep(POLL_SECONDS * 50)

@@ -1,0 +1,85 @@
+"""Validates every few versions on the validation actions, keeps the best version, and when
+training ends evaluates it on the test, validation and training actions (`results.json`)."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import safetensors.numpy
+
+from actgen.bus import schemas
+from actgen.bus.codec import encode
+from actgen.bus.node import POLL_SECONDS, Node
+from actgen.config import RunConfig
+from actgen.envs.suite import get_suite
+from actgen.fileio import atomic_write_bytes, atomic_write_json
+from actgen.policy.evaluate import EvalResult, SplitEvaluator
+from actgen.splits import SPLIT_NAMES
+from services.common import fetch_embeddings, weights_context
+
+RESULTS_FILE = "results.json"
+BEST_WEIGHTS = Path("checkpoints") / "best.safetensors"
+FINAL_ORDER = ("test", "val", "train")
+
+
+class EvaluatorService:
+    def __init__(self, node: Node, run: RunConfig, run_dir: Path, instance: str):
+        self.node, self.run_config, self.run_dir = node, run, run_dir
+        self.started = time.time()
+
+    def run(self) -> None:
+        run, node = self.run_config, self.node
+        table = fetch_embeddings(node, get_suite(run.env).num_actions)
+        if table is None:
+            return
+        self.evaluate = SplitEvaluator(run, table)
+        self.model_id = table.model_id
+        self.tensors = self.evaluate.policy_tensors()
+        self.best: tuple[float, int, dict] | None = None
+        weights = node.inbox(node.keys.weights, schemas.WEIGHTS, capacity=256)
+        due: list[dict] = []
+        self.evaluated = -1
+        while not node.check_stop():
+            for _, body in weights.drain(weights_context(self.model_id, self.tensors)):
+                if body["final"] or body["version"] % run.evaluator.every_versions == 0:
+                    due.append(body)
+            if not due:
+                time.sleep(POLL_SECONDS * 10)
+                continue
+            body = due.pop(0)
+            if body["version"] > self.evaluated:
+                self._validate(body)
+            if body["final"]:
+                self._final(body["env_steps"])
+                return
+
+    def _validate(self, weights: dict) -> None:
+        result = self.evaluate(weights["tensors"], "val", self.run_config.evaluator.val_episodes)
+        self.evaluated = weights["version"]
+        self._publish("val", "validation", weights["version"], result)
+        if self.best is None or result.score > self.best[0]:
+            tensors = {name: np.array(array) for name, array in weights["tensors"].items()}
+            self.best = (result.score, weights["version"], tensors)
+            atomic_write_bytes(self.run_dir / BEST_WEIGHTS, safetensors.numpy.save(tensors, metadata={"version": str(weights["version"])}))
+
+    def _final(self, env_steps: int) -> None:
+        _, version, tensors = self.best
+        results = {name: self.evaluate(tensors, name, self.run_config.evaluator.final_episodes) for name in FINAL_ORDER}
+        for name in FINAL_ORDER:
+            self._publish(name, "final", version, results[name])
+        run = self.run_config
+        atomic_write_json(self.run_dir / RESULTS_FILE, {
+            "env": run.env, "method": run.method, "seed": run.seed, "config": run.preset, "metric": self.evaluate.suite.metric,
+            "env_steps": env_steps, "wall_s": round(time.time() - self.started, 1), "best_version": version,
+            "score": {name: round(results[name].score, 4) for name in SPLIT_NAMES},
+            "ci95": {name: round(results[name].ci95, 4) for name in SPLIT_NAMES},
+            "episodes": {name: results[name].episodes for name in SPLIT_NAMES},
+        })
+
+    def _publish(self, split: str, phase: str, version: int, result: EvalResult) -> None:
+        body = {"split": split, "phase": phase, "version": version, "metric": self.evaluate.suite.metric, "episodes": result.episodes,
+                "score": result.score, "ci95": result.ci95, "episode_return": result.episode_return}
+        self.node.publisher(self.node.keys.eval(split)).put(encode(schemas.EVAL, body))
+        self.node.publish_metrics(version, {f"{split}/score": result.score, f"{split}/ci95": result.ci95})

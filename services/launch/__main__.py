@@ -1,0 +1,50 @@
+"""`deploy/local.sh [--env gridworld] [--preset local] [--actors 2] [--run DIR] [--sync] [--in-process]`."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from actgen.config import load_config
+from actgen.errors import UserError
+from actgen.runs import prepare_run_dir
+from services.launch.launcher import Launcher, results_table
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="deploy/local.sh", description="Run every actgen service of one run on this machine.")
+    parser.add_argument("--env", default="gridworld")
+    parser.add_argument("--preset", default="local")
+    parser.add_argument("--actors", type=int, default=None, help="actor processes (default: the preset's)")
+    parser.add_argument("--run", type=Path, default=None, metavar="DIR", help="run directory (default: runs/<env>-<preset>-s<seed>)")
+    parser.add_argument("--seed", type=int, default=None)
+    parser.add_argument("--sync", action="store_true", help="no policy lag: the learner waits for every actor")
+    parser.add_argument("--in-process", action="store_true", help="every service as a thread of this process (implies --sync)")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--quiet", action="store_true")
+    args = parser.parse_args(argv)
+    try:
+        run = load_config(args.env, args.preset, args.overrides, seed=args.seed)
+        if args.actors is not None:
+            if args.actors < 1:
+                raise UserError("--actors must be at least 1")
+            run.actor.actors = args.actors
+        run.learner.sync = run.learner.sync or args.sync or args.in_process
+        run_dir = args.run or Path("runs") / f"{run.env}-{run.preset}-s{run.seed}"
+        prepare_run_dir(run_dir, run)
+        print(f"actgen: {run.env} / {run.preset} / seed {run.seed}, {run.actor.actors} actors, "
+              f"{'in-process' if args.in_process else 'sync' if run.learner.sync else 'distributed'}; run directory {run_dir}", flush=True)
+        results = Launcher(run, run_dir, in_process=args.in_process, quiet=args.quiet).start()
+    except UserError as error:
+        print(f"actgen: error: {error}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("actgen: interrupted; every service was stopped (run the same command again to resume)", file=sys.stderr)
+        return 130
+    print(results_table(results))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

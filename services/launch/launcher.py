@@ -1,0 +1,199 @@
+"""Starts a run's services on loopback, follows its progress, stops everything when it is done.
+
+Modes: distributed (each service its own process), sync (the same, with no policy lag), and
+in-process (every service a thread on one zenoh session: the same classes, the same bus path).
+The launcher holds the zenoh router the services connect to, so it is also the run's rendezvous.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from actgen.bus import schemas
+from actgen.bus.codec import encode
+from actgen.bus.node import Node
+from actgen.bus.session import open_session
+from actgen.config import BusConfig, RunConfig
+from actgen.errors import UserError
+from actgen.runs import run_id_of
+from services.actor.service import ActorService
+from services.embedder.service import EmbedderService
+from services.evaluator.service import RESULTS_FILE, EvaluatorService
+from services.learner.service import LearnerService
+
+STOP_GRACE_SECONDS = 15.0
+"""How long services get to exit after a stop before they are terminated."""
+POLL_SECONDS = 0.2
+
+SERVICE_CLASSES = {"embedder": EmbedderService, "learner": LearnerService, "actor": ActorService, "evaluator": EvaluatorService}
+
+
+@dataclass
+class ServiceProcess:
+    name: str
+    instance: str
+    process: subprocess.Popen
+    log: Path
+
+    @property
+    def label(self) -> str:
+        return self.name if self.name != "actor" else self.instance
+
+
+@dataclass
+class Progress:
+    """What the launcher hears on the bus: the learner's latest metrics and validation scores."""
+
+    learner: dict[str, float] = field(default_factory=dict)
+    validations: list[tuple[int, float]] = field(default_factory=list)
+
+
+def free_loopback_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def service_plan(run: RunConfig) -> list[tuple[str, str]]:
+    """(service, instance) of every service of the run, in start order."""
+    actors = [("actor", f"actor-{i}") for i in range(run.actor.actors)]
+    return [("embedder", "0"), ("learner", "0"), *actors, ("evaluator", "0")]
+
+
+class Launcher:
+    def __init__(self, run: RunConfig, run_dir: Path, in_process: bool = False, quiet: bool = False):
+        self.run = run
+        self.run_dir = run_dir
+        self.in_process = in_process
+        self.quiet = quiet
+        self.run_id = run_id_of(run_dir)
+        self.endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+        self.progress = Progress()
+
+    def start(self) -> dict:
+        """Run to the end; the contents of results.json."""
+        results = self.run_dir / RESULTS_FILE
+        results.unlink(missing_ok=True)
+        router = BusConfig(mode="router", listen=[self.endpoint], connect=[], multicast_scouting=False, lease_ms=self.run.bus.lease_ms)
+        with open_session(router) as session:
+            node = Node(session, self.run_id, "launcher", "0")
+            try:
+                self._follow_progress(node)
+                if self.in_process:
+                    self._run_threads(session, results)
+                else:
+                    self._run_processes(node, results)
+            finally:
+                node.close()
+        return json.loads(results.read_text())
+
+    def _run_processes(self, node: Node, results: Path) -> None:
+        logs = self.run_dir / "logs"
+        logs.mkdir(exist_ok=True)
+        services = [self._spawn(name, instance, logs) for name, instance in service_plan(self.run)]
+        try:
+            while not results.exists():
+                self._report()
+                for service in services:
+                    code = service.process.poll()
+                    if code is not None and code != 0:
+                        raise UserError(f"{service.label} exited with status {code}; see {service.log}")
+                time.sleep(POLL_SECONDS)
+        finally:
+            self._stop(node, services)
+
+    def _spawn(self, name: str, instance: str, logs: Path) -> ServiceProcess:
+        log = logs / f"{name if name != 'actor' else instance}.log"
+        command = [sys.executable, "-m", f"services.{name}", "--run", str(self.run_dir), "--instance", instance, "--connect", self.endpoint]
+        with open(log, "ab") as stream:
+            process = subprocess.Popen(command, stdout=stream, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=os.environ | {"PYTHONUNBUFFERED": "1"})
+        return ServiceProcess(name, instance, process, log)
+
+    def _stop(self, node: Node, services: list[ServiceProcess]) -> None:
+        node.publisher(node.keys.control).put(encode(schemas.CONTROL, {"command": "stop", "reason": "run finished"}))
+        deadline = time.monotonic() + STOP_GRACE_SECONDS
+        for service in services:
+            try:
+                service.process.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                service.process.terminate()
+        for service in services:
+            try:
+                service.process.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                service.process.kill()
+                service.process.wait()
+
+    def _run_threads(self, session, results: Path) -> None:
+        torch.set_num_threads(self.run.learner.torch_threads)
+        nodes, threads, errors = [], [], []
+        for name, instance in service_plan(self.run):
+            node = Node(session, self.run_id, name, instance)
+            service = SERVICE_CLASSES[name](node, self.run, self.run_dir, instance)
+            thread = threading.Thread(target=self._guarded, args=(service, errors), name=f"{name}-{instance}", daemon=True)
+            nodes.append(node)
+            threads.append(thread)
+            thread.start()
+        try:
+            while not results.exists() and not errors:
+                self._report()
+                time.sleep(POLL_SECONDS)
+        finally:
+            for node in nodes:
+                node.request_stop()
+            for thread in threads:
+                thread.join(STOP_GRACE_SECONDS)
+            for node in nodes:
+                node.close()
+        if errors:
+            raise errors[0]
+
+    @staticmethod
+    def _guarded(service, errors: list[BaseException]) -> None:
+        try:
+            service.run()
+        except BaseException as error:  # reported by the launcher's thread
+            errors.append(error)
+
+    def _follow_progress(self, node: Node) -> None:
+        self._metrics = node.inbox(node.keys.metrics("learner", "*"), schemas.METRICS, capacity=64, latest_only=True)
+        self._evals = node.inbox(node.keys.eval("val"), schemas.EVAL, capacity=256)
+        self._last_report = 0.0
+
+    def _report(self) -> None:
+        for _, body in self._metrics.drain():
+            self.progress.learner = body["values"] | {"version": float(body["step"])}
+        for _, body in self._evals.drain():
+            self.progress.validations.append((body["version"], body["score"]))
+        now = time.monotonic()
+        if self.quiet or now - self._last_report < 10.0 or not self.progress.learner:
+            return
+        self._last_report = now
+        learner = self.progress.learner
+        done = learner.get("env_steps", 0.0) / self.run.ppo.total_env_steps
+        line = f"[{done:6.1%}] version {int(learner['version'])}, {int(learner['env_steps']):,} env steps, {learner.get('steps_per_second', 0):,.0f} steps/s"
+        if self.progress.validations:
+            version, score = self.progress.validations[-1]
+            line += f", validation {score:.3f} at version {version}"
+        print(line, flush=True)
+
+
+def results_table(results: dict) -> str:
+    lines = [
+        f"{results['env']} / {results['config']} / seed {results['seed']} / {results['method']}: {results['metric']} "
+        f"(best version {results['best_version']}, {results['env_steps']:,} env steps, {results['wall_s']:.0f} s)",
+        f"  {'split':6s} {'score':>7s} {'±95%':>7s} {'episodes':>9s}",
+    ]
+    for split in ("train", "val", "test"):
+        lines.append(f"  {split:6s} {results['score'][split]:7.3f} {results['ci95'][split]:7.3f} {results['episodes'][split]:9d}")
+    return "\n".join(lines)

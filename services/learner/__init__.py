@@ -1,0 +1,1 @@
+"""The learner: trains the policy with PPO on rollouts from any live actors and broadcasts weights."""

@@ -1,0 +1,109 @@
+"""The learner's loop: gather rollouts, drop stale ones, update, publish weights, checkpoint."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from actgen.bus import schemas
+from actgen.bus.codec import Context, encode
+from actgen.bus.node import POLL_SECONDS, Liveliness, Node
+from actgen.config import RunConfig
+from actgen.devices import resolve_device
+from actgen.envs.action_sets import FixedSet
+from actgen.envs.suite import get_suite
+from actgen.policy.build import make_policy
+from actgen.ppo.learner import PPOLearner, UpdateReport
+from actgen.ppo.rollout import Rollout
+from services.common import fetch_embeddings
+
+CHECKPOINT = Path("checkpoints") / "learner.pt"
+
+
+class LearnerService:
+    def __init__(self, node: Node, run: RunConfig, run_dir: Path, instance: str):
+        self.node, self.run_config, self.run_dir = node, run, run_dir
+        self.checkpoint = run_dir / CHECKPOINT
+
+    def run(self) -> None:
+        suite = get_suite(self.run_config.env)
+        table = fetch_embeddings(self.node, suite.num_actions)
+        if table is None:
+            return
+        probe = suite.make_vector_env(self.run_config, 1, FixedSet(table.splits.train[: self.run_config.sampling.set_size]))
+        self.observation = probe.observation_space
+        policy = make_policy(self.run_config, probe, table.dim)
+        probe.close()
+        self.learner = PPOLearner(policy, torch.from_numpy(np.array(table.vectors)), self.run_config, resolve_device(self.run_config.ppo.device))
+        if self.checkpoint.exists():
+            self.learner.load_checkpoint(self.checkpoint)
+        self.model_id = table.model_id
+        self.weights_publisher = self.node.publisher(self.node.keys.weights, reliable=True)
+        self.weights_server = self.node.serve_latest(self.node.keys.weights)
+        self._publish_weights()
+        self._loop()
+
+    def _loop(self) -> None:
+        rollouts = self.node.inbox(self.node.keys.rollouts(), schemas.ROLLOUT, capacity=1024)
+        actors = self.node.watch("actor")
+        started, started_steps = time.perf_counter(), self.learner.env_steps
+        while not self.node.check_stop():
+            for _, body in rollouts.drain(self._rollout_context()):
+                self.learner.offer(Rollout.from_body(body))
+            alive = actors.poll()
+            if self.learner.finished or not self._batch_ready(actors):
+                time.sleep(POLL_SECONDS)
+                continue
+            update_started = time.perf_counter()
+            report = self.learner.update()
+            update_seconds = time.perf_counter() - update_started
+            if report.version % self.run_config.learner.checkpoint_every == 0 or self.learner.finished:
+                self.learner.save_checkpoint(self.checkpoint)
+            self._publish_weights()
+            consumed = report.env_steps - started_steps
+            self._publish_metrics(report, consumed / (time.perf_counter() - started), update_seconds, len(alive))
+
+    def _batch_ready(self, actors: Liveliness) -> bool:
+        if self.run_config.learner.sync:
+            # Every configured actor, less those that have gone and not come back.
+            current = {rollout.actor for rollout in self.learner.pending if rollout.version == self.learner.version}
+            expected = self.run_config.actor.actors - len(set(actors.departed) - actors.alive)
+            return bool(actors.alive) and actors.alive <= current and len(current) >= expected
+        wanted = self.run_config.learner.rollouts_per_update or self.run_config.actor.actors
+        return len(self.learner.pending) >= wanted
+
+    def _rollout_context(self) -> Context:
+        return Context(
+            num_actions=len(self.learner.embeddings),
+            observation_shape=tuple(self.observation.shape),
+            observation_dtype=self.observation.dtype.name,
+            current_version=self.learner.version,
+            model_id=self.model_id,
+        )
+
+    def _publish_weights(self) -> None:
+        body = {"version": self.learner.version, "model_id": self.model_id, "env_steps": self.learner.env_steps,
+                "final": self.learner.finished, "published_at": time.time(), "tensors": self.learner.weights()}
+        payload = encode(schemas.WEIGHTS, body)
+        self.weights_server.update(payload)
+        self.weights_publisher.put(payload)
+
+    def _publish_metrics(self, report: UpdateReport, steps_per_second: float, update_seconds: float, actors: int) -> None:
+        lags = report.lags or [0]
+        values = {
+            **report.stats,
+            "env_steps": float(report.env_steps),
+            "steps_per_second": steps_per_second,
+            "update_seconds": update_seconds,
+            "update_seconds_per_1000_steps": 1000.0 * update_seconds / report.batch_env_steps,
+            "lag_min": float(min(lags)),
+            "lag_mean": float(np.mean(lags)),
+            "lag_max": float(max(lags)),
+            "rollouts": float(report.rollouts),
+            "live_actors": float(actors),
+            **{f"dropped/{reason}": float(count) for reason, count in self.learner.dropped.items()},
+        }
+        self.node.publish_metrics(report.version, values)
