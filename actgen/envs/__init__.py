@@ -9,6 +9,10 @@ import gymnasium as gym
 
 GYM_IDS = {
     "actgen/Gridworld-v0": "actgen.envs.gridworld.env:GridworldEnv",
+    "actgen/CreatePush-v0": "actgen.envs.create.env:CreatePushEnv",
+    "actgen/CreateNavigate-v0": "actgen.envs.create.env:CreateNavigateEnv",
+    "actgen/CreateObstacle-v0": "actgen.envs.create.env:CreateObstacleEnv",
+    "actgen/CreateSeesaw-v0": "actgen.envs.create.env:CreateSeesawEnv",
 }
 
 for _env_id, _entry_point in GYM_IDS.items():

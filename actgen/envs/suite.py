@@ -25,6 +25,7 @@ if TYPE_CHECKING:
 
 SUITES = {
     "gridworld": "actgen.envs.gridworld.suite:SUITE",
+    "create": "actgen.envs.create.suite:SUITE",
 }
 
 

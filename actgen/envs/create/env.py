@@ -1,0 +1,178 @@
+"""CREATE as gymnasium envs: `actgen/CreatePush-v0`, `CreateNavigate-v0`, `CreateObstacle-v0`, `CreateSeesaw-v0`.
+
+An action is `{"index": i, "position": (x, y)}`: tool `info["action_set"][i]` placed at (x, y) in
+[-1, 1]². Each episode's set is drawn from the env's `action_sampler`; the env then puts the no-op
+tool in slot 0 (moving it there if the sampler drew it, otherwise in place of the sampler's first
+draw, as the original overwrote slot 0), so every set has the no-op first and `set_size` distinct
+tools in all.
+
+Observations are either the last `frame_stack` grayscale frames, uint8 [frames, 84, 84] (one
+frame per agent step, zeros before the first), or a float32 state vector (`state_vector`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from actgen.envs.action_sets import ActionSetSampler, UniformSets
+from actgen.envs.create.catalog import NO_OP_ID, ground_truth_features, tool
+from actgen.envs.create.game import CreateGame
+from actgen.envs.create.levels import Level, load_level
+from actgen.envs.create.render import render
+from actgen.envs.create.splits import create_splits
+from actgen.envs.create.world import HALF_SIZE, WORLD_SIZE, to_normalized
+
+FRAME_SIZE = int(WORLD_SIZE)
+DEFAULT_SET_SIZE = 50
+"""Tools per episode, no-op included (the paper's 50)."""
+DEFAULT_FRAME_STACK = 3
+DEFAULT_STATE_TOOL_SLOTS = 8
+PLACEMENT_FEATURES = 3 + ground_truth_features().shape[1]
+"""Per placed-tool slot: 1 if used, x, y, and the tool's ground-truth features."""
+
+
+def default_sampler(set_size: int = DEFAULT_SET_SIZE) -> ActionSetSampler:
+    """Sets of the reference `gran1` training tools (the paper's default CREATE split)."""
+    pool = create_splits("gran1").train
+    return UniformSets(pool[pool != NO_OP_ID], set_size)
+
+
+def no_op_first(action_set: np.ndarray) -> np.ndarray:
+    """The set with the no-op in slot 0: moved there if present, else in place of the first tool."""
+    action_set = np.array(action_set, dtype=np.int64)
+    where = np.flatnonzero(action_set == NO_OP_ID)
+    if len(where):
+        action_set[[0, where[0]]] = action_set[[where[0], 0]]
+    else:
+        action_set[0] = NO_OP_ID
+    return action_set
+
+
+def gym_action(choice: int, params: np.ndarray | None) -> dict[str, Any]:
+    """The env's action from a vector env's (choice, placement parameters)."""
+    return {"index": int(choice), "position": np.asarray(params, dtype=np.float32)}
+
+
+class CreateEnv(gym.Env):
+    """One CREATE level. See the module docstring for actions and observations."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        level: str | Level = "push",
+        action_sampler: ActionSetSampler | None = None,
+        observation: str = "image",
+        frame_stack: int = DEFAULT_FRAME_STACK,
+        state_tool_slots: int = DEFAULT_STATE_TOOL_SLOTS,
+        render_mode: str | None = None,
+    ):
+        if observation not in ("image", "state"):
+            raise ValueError(f"observation must be 'image' or 'state', not {observation!r}")
+        self.level = load_level(level) if isinstance(level, str) else level
+        self.sampler = action_sampler or default_sampler()
+        self.game = CreateGame(self.level)
+        self.observation = observation
+        self.frame_stack = frame_stack
+        self.state_tool_slots = state_tool_slots
+        self.render_mode = render_mode
+        self.action_space = gym.spaces.Dict(
+            {"index": gym.spaces.Discrete(self.sampler.set_size), "position": gym.spaces.Box(-1.0, 1.0, (2,), np.float32)}
+        )
+        if observation == "image":
+            self.observation_space = gym.spaces.Box(0, 255, (frame_stack, FRAME_SIZE, FRAME_SIZE), np.uint8)
+        else:
+            self.game.reset(np.random.default_rng())
+            size = len(state_vector(self.game, state_tool_slots))
+            self.observation_space = gym.spaces.Box(-np.inf, np.inf, (size,), np.float32)
+        self.action_set = np.zeros(self.sampler.set_size, dtype=np.int64)
+        self.frames = np.zeros((frame_stack, FRAME_SIZE, FRAME_SIZE), dtype=np.uint8)
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        options = options or {}
+        if "action_set" in options:
+            action_set = np.asarray(options["action_set"], dtype=np.int64).copy()
+            if action_set.shape != (self.sampler.set_size,) or action_set[0] != NO_OP_ID:
+                raise ValueError(f"action_set must hold {self.sampler.set_size} tool ids, the no-op ({NO_OP_ID}) first")
+            self.action_set = action_set
+        else:
+            self.action_set = no_op_first(self.sampler.sample(self.np_random))
+        self.game.reset(self.np_random)
+        self.frames[:] = 0
+        return self._observe(), self._info()
+
+    def step(self, action: dict[str, Any]):
+        tool_id = self.action_set[int(action["index"])]
+        result = self.game.act(tool(tool_id), np.asarray(action["position"], dtype=np.float32))
+        info = self._info()
+        info.update(placed=result.placed, blocked=result.blocked)
+        if result.terminated or result.truncated:
+            info["score"] = float(self.game.goal_hit)
+        return self._observe(), float(result.reward), result.terminated, result.truncated, info
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode == "rgb_array":
+            return render(self.game.scene.world)
+        return None
+
+    def _observe(self) -> np.ndarray:
+        if self.observation == "state":
+            return state_vector(self.game, self.state_tool_slots)
+        self.frames[:-1] = self.frames[1:]
+        self.frames[-1] = render(self.game.scene.world, FRAME_SIZE, gray=True)
+        return self.frames.copy()
+
+    def _info(self) -> dict[str, Any]:
+        return {
+            "action_set": self.action_set.copy(),
+            "target_hit": bool(self.game.target_hit),
+            "goal_hit": bool(self.game.goal_hit),
+        }
+
+
+class CreatePushEnv(CreateEnv):
+    def __init__(self, **kwargs):
+        super().__init__(level="push", **kwargs)
+
+
+class CreateNavigateEnv(CreateEnv):
+    def __init__(self, **kwargs):
+        super().__init__(level="navigate", **kwargs)
+
+
+class CreateObstacleEnv(CreateEnv):
+    def __init__(self, **kwargs):
+        super().__init__(level="obstacle", **kwargs)
+
+
+class CreateSeesawEnv(CreateEnv):
+    def __init__(self, **kwargs):
+        super().__init__(level="seesaw", **kwargs)
+
+
+def state_vector(game: CreateGame, tool_slots: int) -> np.ndarray:
+    """float32: the moving objects, the goal, the sub-goals, progress flags and the last placed tools.
+
+    Positions are in [-1, 1] units, velocities in those units per second. The last `tool_slots`
+    placements fill the tool slots in order, oldest first; unused slots are zeros.
+    """
+    scene, parts = game.scene, []
+    for thing in scene.movers:
+        body = thing.body
+        parts += [*to_normalized(body.position), body.velocity.x / HALF_SIZE, body.velocity.y / HALF_SIZE]
+        parts += [np.cos(body.angle), np.sin(body.angle), body.angular_velocity]
+    parts += to_normalized(scene.goal.position)
+    for subgoal in (*scene.target_subgoals, *scene.marker_subgoals):
+        parts += [*to_normalized(subgoal.position), float(subgoal not in game.reached)]
+    parts += [float(game.target_hit), float(game.goal_hit), game.steps / game.level.max_steps]
+    slots = np.zeros((tool_slots, PLACEMENT_FEATURES), dtype=np.float32)
+    for slot, placement in zip(slots, game.placements[-tool_slots:] if tool_slots else []):
+        slot[0] = 1.0
+        slot[1:3] = placement.position
+        slot[3:] = ground_truth_features()[placement.tool.id]
+    return np.concatenate([np.asarray(parts, dtype=np.float32), slots.ravel()])
+
