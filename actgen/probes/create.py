@@ -67,11 +67,16 @@ def probe_sample(spec: ToolSpec, rng: np.random.Generator, video_resolution: int
         last = _throw(spec, tool_point, throw, rng, video_resolution)
         if last.first_contact is not None:
             break
-    start = (SAMPLES_PER_THROW - WINDOW) // 2
-    if last.first_contact is not None:
-        start = int(np.clip(last.first_contact - WINDOW // 2, 0, SAMPLES_PER_THROW - WINDOW))
-    window = slice(start, start + WINDOW)
+    window = contact_window(last.first_contact)
     return last.states[window], None if last.frames is None else last.frames[window]
+
+
+def contact_window(first_contact: int | None) -> slice:
+    """The WINDOW samples of a throw to keep: centred on the first contact, shifted to fit (the middle ones without contact)."""
+    start = (SAMPLES_PER_THROW - WINDOW) // 2
+    if first_contact is not None:
+        start = int(np.clip(first_contact - WINDOW // 2, 0, SAMPLES_PER_THROW - WINDOW))
+    return slice(start, start + WINDOW)
 
 
 def _throw(spec: ToolSpec, tool_point: np.ndarray, throw: int, rng: np.random.Generator, video_resolution: int | None) -> Throw:
