@@ -3,11 +3,9 @@
 (`benchmarks/create_scripted.py` runs 100 episodes per level and a random policy for comparison.)
 """
 
-import numpy as np
 import pytest
 
-from actgen.envs.create.env import CreateEnv
-from actgen.envs.create.scripted import SCRIPTS, all_tools_set, index_in_all_tools
+from actgen.envs.create.scripted import SCRIPTS, play, scripted_env
 
 EPISODES = 20
 REQUIRED = 0.6
@@ -15,19 +13,8 @@ REQUIRED = 0.6
 
 
 def successes(level: str, episodes: int) -> int:
-    env = CreateEnv(level, action_sampler=all_tools_set(), observation="state")
-    script = SCRIPTS[level]()
-    solved = 0
-    for seed in range(episodes):
-        env.reset(seed=seed)
-        script.reset()
-        while True:
-            spec, position = script.act(env.game)
-            *_, terminated, truncated, info = env.step({"index": index_in_all_tools(spec), "position": np.asarray(position, np.float32)})
-            if terminated or truncated:
-                solved += int(info["score"])
-                break
-    return solved
+    env, script = scripted_env(level, observation="state"), SCRIPTS[level]()
+    return int(sum(play(env, script, seed) for seed in range(episodes)))
 
 
 @pytest.mark.parametrize("level", ["push", "navigate", "obstacle"])

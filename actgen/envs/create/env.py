@@ -23,7 +23,7 @@ from actgen.envs.create.game import CreateGame
 from actgen.envs.create.levels import Level, load_level
 from actgen.envs.create.render import render
 from actgen.envs.create.splits import create_splits
-from actgen.envs.create.world import HALF_SIZE, WORLD_SIZE, to_normalized
+from actgen.envs.create.world import HALF_SIZE, SUBSTEPS_PER_ACTION, TIME_STEP, WORLD_SIZE, to_normalized
 
 FRAME_SIZE = int(WORLD_SIZE)
 DEFAULT_SET_SIZE = 50
@@ -59,7 +59,8 @@ def gym_action(choice: int, params: np.ndarray | None) -> dict[str, Any]:
 class CreateEnv(gym.Env):
     """One CREATE level. See the module docstring for actions and observations."""
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 1.0 / (SUBSTEPS_PER_ACTION * TIME_STEP)}
+    """One frame per agent step: played at this rate, a video runs in simulated time."""
 
     def __init__(
         self,
@@ -85,7 +86,7 @@ class CreateEnv(gym.Env):
         if observation == "image":
             self.observation_space = gym.spaces.Box(0, 255, (frame_stack, FRAME_SIZE, FRAME_SIZE), np.uint8)
         else:
-            self.game.reset(np.random.default_rng())
+            self.game.reset(np.random.default_rng(0))  # any scene of the level: only the vector's length is wanted
             size = len(state_vector(self.game, state_tool_slots))
             self.observation_space = gym.spaces.Box(-np.inf, np.inf, (size,), np.float32)
         self.action_set = np.zeros(self.sampler.set_size, dtype=np.int64)
@@ -155,10 +156,16 @@ class CreateSeesawEnv(CreateEnv):
 
 
 def state_vector(game: CreateGame, tool_slots: int) -> np.ndarray:
-    """float32: the moving objects, the goal, the sub-goals, progress flags and the last placed tools.
+    """The compact observation, float32, in this order:
 
-    Positions are in [-1, 1] units, velocities in those units per second. The last `tool_slots`
-    placements fill the tool slots in order, oldest first; unused slots are zeros.
+    - per moving object (the target, the marker, then the level's balls and crates): x, y, vx, vy,
+      cos and sin of its angle, its spin (rad/s);
+    - the goal's x, y; per sub-goal (the target's, then the marker's): x, y, 1 while unreached;
+    - target hit, goal hit (0 or 1), and the fraction of the episode's steps used;
+    - `tool_slots` slots of PLACEMENT_FEATURES for the last tools placed, oldest first: 1, x, y and
+      the tool's ground-truth features; unused slots are zeros.
+
+    Positions are in [-1, 1] units, velocities in those units per second.
     """
     scene, parts = game.scene, []
     for thing in scene.movers:

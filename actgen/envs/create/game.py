@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from actgen.envs.create.catalog import ToolSpec
-from actgen.envs.create.levels import Level, Scene, build_scene
+from actgen.envs.create.levels import Level, build_scene
 from actgen.envs.create.tools import build_tool
 from actgen.envs.create.world import HALF_SIZE, SUBSTEPS_PER_ACTION, Thing, inside_screen, to_world
 
@@ -53,11 +53,10 @@ class StepResult:
 
 
 class CreateGame:
-    """A level being played: `reset` starts an episode, `act` places a tool and runs 40 physics steps."""
+    """A level being played: `reset` starts an episode (call it first), `act` places a tool and runs 40 physics steps."""
 
     def __init__(self, level: Level):
         self.level = level
-        self.scene: Scene
 
     def reset(self, rng: np.random.Generator) -> None:
         self.scene = build_scene(self.level, rng)
@@ -81,7 +80,7 @@ class CreateGame:
         self.scene.world.advance(SUBSTEPS_PER_ACTION)
         reward = ALIVE_REWARD + (BLOCKED_PENALTY if blocked else 0.0) + self._progress_reward()
         truncated = self.steps >= self.level.max_steps
-        return StepResult(reward, self._ended(), truncated, placed, blocked)
+        return StepResult(reward, self._has_ended(), truncated, placed, blocked)
 
     def _place(self, tool: ToolSpec, position: tuple[float, float]) -> tuple[bool, bool]:
         """(placed, blocked)."""
@@ -102,7 +101,8 @@ class CreateGame:
         if not self.target_hit and self._target_moved() and (not self.level.marker_must_hit or self.marker_contact.touched):
             self.target_hit = True
             reward += self.level.target_reward
-        if self.target_hit and not self.goal_hit and (self.goal_contact.touched or scene.world.touching(scene.target.shapes[0], scene.goal.shapes[0])):
+        at_goal = self.goal_contact.touched or scene.world.touching(scene.target.shapes[0], scene.goal.shapes[0])
+        if self.target_hit and not self.goal_hit and at_goal:
             self.goal_hit = True
             reward += GOAL_REWARD - PLACED_TOOL_COST * len(self.placements)
         reward += self._subgoal_reward(scene.target, scene.target_subgoals)
@@ -120,8 +120,8 @@ class CreateGame:
     def _target_moved(self) -> bool:
         return math.dist(self.scene.target.body.position, self.target_start) > MOVE_THRESHOLD
 
-    def _ended(self) -> bool:
-        """Whether the episode has ended (apart from the step limit)."""
+    def _has_ended(self) -> bool:
+        """Whether the episode has ended (apart from the step limit); counts the steps that end still."""
         scene = self.scene
         if not inside_screen(scene.target.body.position):
             return True

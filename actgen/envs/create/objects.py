@@ -56,7 +56,9 @@ def regular_polygon(sides: int, circumradius: float, angle: float) -> list[Point
     ]
 
 
-def _material(shape: pymunk.Shape, elasticity: float, friction: float, sensor: bool = False, collision: Collision = Collision.DEFAULT) -> pymunk.Shape:
+def _material(
+    shape: pymunk.Shape, elasticity: float, friction: float, sensor: bool = False, collision: Collision = Collision.DEFAULT
+) -> pymunk.Shape:
     shape.elasticity = elasticity
     shape.friction = friction
     shape.sensor = sensor

@@ -14,13 +14,14 @@ parabola. A script aims by trying all 168 cannon tools (24 angles x 7 forces) on
   nor land in front of the goal.
 
 A knock is planned whenever the marker flies free (touching nothing), from its predicted flight.
-The scripts may use any tool of the catalogue: run them with `all_tools_set()` as the env's
-action sampler, and `index_in_all_tools` to turn a tool into an action index.
+The scripts may use any tool of the catalogue: `play` runs one in an env from `scripted_env`,
+where every tool is available.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
 
@@ -29,10 +30,11 @@ import pymunk
 
 from actgen.envs.action_sets import FixedSet
 from actgen.envs.create.catalog import NO_OP_ID, ToolSpec, tool, tool_catalog
+from actgen.envs.create.env import CreateEnv
 from actgen.envs.create.game import OVERLAP_DISTANCE, CreateGame
 from actgen.envs.create.objects import BALL_MASS, BALL_RADIUS
 from actgen.envs.create.tools import CANNON_SIZE, build_tool
-from actgen.envs.create.world import GRAVITY, TIME_STEP, WORLD_SIZE, Point, Thing, to_normalized, to_world
+from actgen.envs.create.world import GRAVITY, TIME_STEP, WORLD_SIZE, Point, Thing, World, to_normalized
 
 FLIGHT_STEPS = 600
 """Physics steps of flight considered (20 s)."""
@@ -223,7 +225,7 @@ class Planner:
         return x + side * (BALL_RADIUS + half_width + GAP), max(y, y - BALL_RADIUS + half_height + GAP)
 
 
-def landing_height(world, ball: Thing) -> float:
+def landing_height(world: World, ball: Thing) -> float:
     """px: the top of the first solid surface straight below a ball (0 if none)."""
     here = ball.body.position
     top = (here.x, here.y + BALL_RADIUS)  # a query that starts touching a surface misses it
@@ -303,3 +305,21 @@ class ObstacleScript(Script):
 
 
 SCRIPTS = {"push": PushScript, "navigate": NavigateScript, "obstacle": ObstacleScript}
+
+
+def scripted_env(level: str, **options) -> CreateEnv:
+    """An env of `level` in which every tool is available, for the level's script."""
+    return CreateEnv(level, action_sampler=all_tools_set(), **options)
+
+
+def play(env: CreateEnv, script: Script, seed: int, on_step: Callable[[CreateEnv], None] | None = None) -> float:
+    """One seeded episode of `script` in `env` (from `scripted_env`); its score (1.0: the goal was reached)."""
+    env.reset(seed=seed)
+    script.reset()
+    while True:
+        spec, position = script.act(env.game)
+        *_, terminated, truncated, info = env.step({"index": index_in_all_tools(spec), "position": np.asarray(position, dtype=np.float32)})
+        if on_step is not None:
+            on_step(env)
+        if terminated or truncated:
+            return info["score"]

@@ -242,7 +242,9 @@ def _attach_point_mass(plank: pymunk.Body, mass: float, offset: float) -> None:
 
 
 def _segment_tool(spec: ToolSpec, position: Point, color: str) -> Thing:
-    return objects.static_segment(spec.type, position, spec.length, spec.angle, elasticity=spec.elasticity, friction=SEGMENT_FRICTION, color=color, layer=Layer.TOOL)
+    return objects.static_segment(
+        spec.type, position, spec.length, spec.angle, elasticity=spec.elasticity, friction=SEGMENT_FRICTION, color=color, layer=Layer.TOOL
+    )
 
 
 def _ramp(spec: ToolSpec, position: Point) -> Thing:
@@ -258,7 +260,8 @@ def _material_color(spec: ToolSpec) -> str:
 
 
 def _static_ball(spec: ToolSpec, position: Point) -> Thing:
-    return objects.static_circle(spec.type, position, spec.length, elasticity=spec.elasticity, friction=STATIC_BALL_FRICTION, color=_material_color(spec))
+    color = _material_color(spec)
+    return objects.static_circle(spec.type, position, spec.length, elasticity=spec.elasticity, friction=STATIC_BALL_FRICTION, color=color)
 
 
 def _static_box(spec: ToolSpec, position: Point) -> Thing:
@@ -304,7 +307,8 @@ def _fan(spec: ToolSpec, position: Point) -> Thing:
 def _belt(spec: ToolSpec, position: Point) -> Thing:
     color = "belt_right" if spec.velocity > 0 else "belt_left"
     thing = objects.static_segment(
-        spec.type, position, spec.length, 0.0, elasticity=0.0, thickness=BELT_THICKNESS, color=color, layer=Layer.TOOL, sensor=True, collision=Collision.BELT
+        spec.type, position, spec.length, 0.0,
+        elasticity=0.0, thickness=BELT_THICKNESS, color=color, layer=Layer.TOOL, sensor=True, collision=Collision.BELT,
     )
     thing.behaviours[thing.shapes[0]] = Belt(spec.velocity)
     return thing
