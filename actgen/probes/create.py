@@ -3,9 +3,9 @@
 One sample places the tool uniformly in [-0.7, 0.7]² of an empty world (gravity only) and throws a
 probe ball (the marker ball: radius 4, mass 10) at it from a uniform start in [-1, 1]², aimed at
 the tool's centre. Up to 8 throws are tried, each faster than the last, until one touches the
-tool; a start that overlaps the tool is drawn again. A throw lasts 90 physics
-steps (3 s) and is sampled every 10 steps; the sample keeps 7 of those 9 states, centred on the
-first one that saw contact (the middle 7 of the last throw if none touched).
+tool; a start that overlaps the tool is drawn again. A throw lasts 90 physics steps (3 s) and is
+sampled every 10 steps; the sample keeps 7 of those 9 states, centred on the first one that saw
+contact (the middle 7 of the last throw if none touched).
 
 A state is [tool x, tool y, ball x, ball y, ball vx, ball vy]: positions in [-1, 1] units and the
 velocity in those units per second (the original passed the velocity through the position
@@ -27,7 +27,7 @@ from actgen.envs.create.catalog import NUM_TOOLS, ToolSpec, tool
 from actgen.envs.create.config import CreateDatasetConfig
 from actgen.envs.create.render import render
 from actgen.envs.create.tools import build_tool
-from actgen.envs.create.world import HALF_SIZE, World, to_normalized, to_world
+from actgen.envs.create.world import HALF_SIZE, Thing, World, to_normalized, to_world
 from actgen.probes.store import ActionDataset, Manifest, action_rng, generate
 
 TOOL_RANGE = 0.7
@@ -116,7 +116,7 @@ def _throw(spec: ToolSpec, tool_point: np.ndarray, throw: int, rng: np.random.Ge
     return Throw(states, frames, first_contact)
 
 
-def _passes_no_op(world: World, probe, tool_point: np.ndarray) -> bool:
+def _passes_no_op(world: World, probe: Thing, tool_point: np.ndarray) -> bool:
     """Step the world one sample's worth; whether the probe came within reach of the no-op's position."""
     near = False
     for _ in range(STEPS_PER_SAMPLE):
@@ -127,18 +127,19 @@ def _passes_no_op(world: World, probe, tool_point: np.ndarray) -> bool:
 
 def state_samples(action_ids: np.ndarray, samples: int, seed: int) -> np.ndarray:
     """float32 [len(action_ids), samples, 7, 6]: the state datasets of a chunk of tools."""
-    return np.stack([np.stack([probe_sample(tool(a), rng)[0] for _ in range(samples)]) for a, rng in _streams(action_ids, seed)])
+    return np.array([[states for states, _ in per_tool] for per_tool in _samples(action_ids, samples, seed, None)], dtype=np.float32)
 
 
 def video_samples(action_ids: np.ndarray, samples: int, seed: int, resolution: int) -> np.ndarray:
     """uint8 [len(action_ids), samples, 7, 1, res, res]: the video datasets of a chunk of tools."""
-    return np.stack(
-        [np.stack([probe_sample(tool(a), rng, resolution)[1][:, None] for _ in range(samples)]) for a, rng in _streams(action_ids, seed)]
-    )
+    return np.array([[frames[:, None] for _, frames in per_tool] for per_tool in _samples(action_ids, samples, seed, resolution)], dtype=np.uint8)
 
 
-def _streams(action_ids: np.ndarray, seed: int):
-    return ((int(a), action_rng(seed, a)) for a in action_ids)
+def _samples(action_ids: np.ndarray, samples: int, seed: int, video_resolution: int | None):
+    """For each tool, its `samples` samples, drawn from the tool's own random stream."""
+    for action_id in action_ids:
+        rng = action_rng(seed, int(action_id))
+        yield [probe_sample(tool(action_id), rng, video_resolution) for _ in range(samples)]
 
 
 def state_manifest(config: CreateDatasetConfig, seed: int) -> Manifest:

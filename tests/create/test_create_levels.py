@@ -7,9 +7,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from pydantic import ValidationError
 
-from actgen.envs.create.levels import LEVELS, Floor, Ramp, SeeSaw, Wall, build_scene, load_level
+from actgen.envs.create.levels import LEVELS, Floor, Level, Ramp, SeeSaw, Wall, build_scene, load_level
 from actgen.envs.create.world import to_world
+from actgen.errors import UserError
 
 REFERENCE = Path(__file__).parent / "reference"
 CONSTANTS = {"OFFSET": 0.11, "DEF_NOISE": 0.05, "MID_NOISE": 0.1, "HIGH_NOISE": 0.2, "LARGE_NOISE": 0.5}
@@ -129,3 +131,12 @@ def test_noise_moves_a_group_together_and_stays_in_its_range():
         np.testing.assert_allclose(target - floor, nominal, atol=1e-9)  # the target and its floor share one offset
         offset = np.asarray(scene.goal.position) - np.asarray(to_world(level.goal.position))
         assert np.all(np.abs(offset) <= 0.2 * 42 + 1e-9)
+
+
+def test_bad_levels_are_rejected():
+    with pytest.raises(ValidationError, match="unknown noise groups"):
+        Level.model_validate({"name": "x", "max_steps": 3, "target": {"position": [0, 0], "noise": "wind"}, "goal": {"position": [0, 0]}, "scenery": []})
+    with pytest.raises(ValidationError):
+        Level.model_validate({**reference("push"), "max_steps": 3})  # the original's format is not ours
+    with pytest.raises(UserError, match="unknown CREATE level"):
+        load_level("basket")

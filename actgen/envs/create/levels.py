@@ -17,7 +17,7 @@ from importlib import resources
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from actgen.envs.create import objects
 from actgen.envs.create.objects import BALL_MASS, BALL_RADIUS, LINE_THICKNESS, SURFACE_ELASTICITY, SURFACE_FRICTION
@@ -114,11 +114,13 @@ class Level(_Model):
     marker_must_hit: bool = False
     """Whether the target counts as hit only once the marker has touched it."""
 
-    def model_post_init(self, context) -> None:
+    @model_validator(mode="after")
+    def _noise_groups_exist(self) -> Level:
         named = [self.target.noise, self.goal.noise, self.marker and self.marker.noise, *(item.noise for item in self.scenery)]
         unknown = {name for name in named if name and name not in self.noise}
         if unknown:
             raise ValueError(f"unknown noise groups {sorted(unknown)}")
+        return self
 
 
 @cache
