@@ -134,8 +134,9 @@ def test_noise_moves_a_group_together_and_stays_in_its_range():
 
 
 def test_bad_levels_are_rejected():
+    windy = {"name": "x", "max_steps": 3, "target": {"position": [0, 0], "noise": "wind"}, "goal": {"position": [0, 0]}, "scenery": []}
     with pytest.raises(ValidationError, match="unknown noise groups"):
-        Level.model_validate({"name": "x", "max_steps": 3, "target": {"position": [0, 0], "noise": "wind"}, "goal": {"position": [0, 0]}, "scenery": []})
+        Level.model_validate(windy)
     with pytest.raises(ValidationError):
         Level.model_validate({**reference("push"), "max_steps": 3})  # the original's format is not ours
     with pytest.raises(UserError, match="unknown CREATE level"):

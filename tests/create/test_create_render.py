@@ -8,6 +8,9 @@ from actgen.envs.create.render import PALETTE, render
 from actgen.envs.create.render_levels import main
 
 
+TOOL_COLOURS = {PALETTE[key] for key in ("cannon", "bucket", "fixed", "bouncy", "trampoline", "fan", "funnel", "hinge", "belt_left", "belt_right")}
+
+
 def colours(image: np.ndarray) -> set[tuple[int, int, int]]:
     return {tuple(int(v) for v in pixel) for pixel in image.reshape(-1, 3)}
 
@@ -35,5 +38,4 @@ def test_render_levels_writes_a_picture_and_an_episode_of_each_level(tmp_path):
         sheet = np.asarray(Image.open(tmp_path / f"{name}-episode.png"))
         assert start.shape == (84, 84, 3)
         assert sheet.shape[0] % 85 == 0 and sheet.shape[1] == 6 * 85
-        tool_colours = {PALETTE[key] for key in ("cannon", "bucket", "fixed", "bouncy", "trampoline", "fan", "funnel", "hinge", "belt_left", "belt_right")}
-        assert colours(sheet) & tool_colours, name  # tools were placed
+        assert colours(sheet) & TOOL_COLOURS, name  # tools were placed
