@@ -137,6 +137,9 @@ def test_bad_levels_are_rejected():
     windy = {"name": "x", "max_steps": 3, "target": {"position": [0, 0], "noise": "wind"}, "goal": {"position": [0, 0]}, "scenery": []}
     with pytest.raises(ValidationError, match="unknown noise groups"):
         Level.model_validate(windy)
+    pink_floor = {"kind": "floor", "position": [0, 0], "length": 5, "color": "pink"}
+    with pytest.raises(ValidationError, match="unknown colour"):
+        Level.model_validate({**windy, "target": {"position": [0, 0]}, "scenery": [pink_floor]})
     with pytest.raises(ValidationError):
         Level.model_validate({**reference("push"), "max_steps": 3})  # the original's format is not ours
     with pytest.raises(UserError, match="unknown CREATE level"):

@@ -17,10 +17,11 @@ from importlib import resources
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from actgen.envs.create import objects
 from actgen.envs.create.objects import BALL_MASS, BALL_RADIUS, LINE_THICKNESS, SURFACE_ELASTICITY, SURFACE_FRICTION
+from actgen.envs.create.render import PALETTE
 from actgen.envs.create.tools import hinge
 from actgen.envs.create.world import Layer, Thing, World, to_world
 from actgen.errors import UserError
@@ -28,6 +29,15 @@ from actgen.errors import UserError
 LEVELS = ("push", "navigate", "obstacle", "seesaw")
 
 Vector = tuple[float, float]
+
+
+def _known_color(name: str) -> str:
+    if name not in PALETTE:
+        raise ValueError(f"unknown colour {name!r}; choose one of: {', '.join(PALETTE)}")
+    return name
+
+
+ColorName = Annotated[str, AfterValidator(_known_color)]
 
 
 class _Model(BaseModel):
@@ -45,7 +55,7 @@ class Segment(Placed):
     thickness: float = LINE_THICKNESS
     elasticity: float = SURFACE_ELASTICITY
     friction: float = SURFACE_FRICTION
-    color: str = "level"
+    color: ColorName = "level"
 
 
 class Floor(Segment):
@@ -66,7 +76,7 @@ class Ball(Placed):
     radius: float = BALL_RADIUS
     mass: float = BALL_MASS
     elasticity: float = objects.BALL_ELASTICITY
-    color: str
+    color: ColorName
 
 
 class Box(Placed):
@@ -126,9 +136,9 @@ class Level(_Model):
 @cache
 def load_level(name: str) -> Level:
     """The level called `name` (one of LEVELS), from the package data."""
-    path = resources.files("actgen.data").joinpath("create", "levels", f"{name}.json")
-    if name not in LEVELS or not path.is_file():
+    if name not in LEVELS:
         raise UserError(f"unknown CREATE level {name!r}; choose one of: {', '.join(LEVELS)}")
+    path = resources.files("actgen.data").joinpath("create", "levels", f"{name}.json")
     try:
         return Level.model_validate_json(path.read_text())
     except ValidationError as error:
