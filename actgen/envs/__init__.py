@@ -11,6 +11,10 @@ GYM_IDS = {
     "actgen/Gridworld-v0": "actgen.envs.gridworld.env:GridworldEnv",
     "actgen/Recommender-v0": "actgen.envs.recommender.env:RecommenderEnv",
     "actgen/Stacking-v0": "actgen.envs.stacking.env:StackingEnv",
+    "actgen/CreatePush-v0": "actgen.envs.create.env:CreatePushEnv",
+    "actgen/CreateNavigate-v0": "actgen.envs.create.env:CreateNavigateEnv",
+    "actgen/CreateObstacle-v0": "actgen.envs.create.env:CreateObstacleEnv",
+    "actgen/CreateSeesaw-v0": "actgen.envs.create.env:CreateSeesawEnv",
 }
 
 for _env_id, _entry_point in GYM_IDS.items():

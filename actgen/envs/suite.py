@@ -28,6 +28,7 @@ SUITES = {
     "gridworld": "actgen.envs.gridworld.suite:SUITE",
     "recommender": "actgen.envs.recommender.suite:SUITE",
     "stacking": "actgen.envs.stacking.suite:SUITE",
+    "create": "actgen.envs.create.suite:SUITE",
 }
 
 
