@@ -64,14 +64,16 @@ def reference_splits(name: str, validation_fraction: float = 0.5) -> Splits:
     """The paper's split `name` (such as "grid_rnd"), its test half split into validation and test.
 
     As in the paper's code, the test list is shuffled with RandomState(41) and the first
-    `validation_fraction` of it becomes the validation split.
+    `validation_fraction` of it becomes the validation split. Ids the reference lists in both
+    train and test (CREATE's no-op, which is in every action set) stay in train only.
     """
     folder = resources.files("actgen.data").joinpath("splits")
     train = np.load(folder.joinpath(f"{name}_train.npy").open("rb")).astype(np.int64)
     held_out = np.load(folder.joinpath(f"{name}_test.npy").open("rb")).astype(np.int64)
     np.random.RandomState(41).shuffle(held_out)
     cut = int(round(validation_fraction * len(held_out)))
-    return Splits(train=train, val=held_out[:cut], test=held_out[cut:])
+    val, test = held_out[:cut], held_out[cut:]
+    return Splits(train=train, val=val[~np.isin(val, train)], test=test[~np.isin(test, train)])
 
 
 def random_splits(num_actions: int, train_fraction: float, val_fraction: float, seed: int) -> Splits:

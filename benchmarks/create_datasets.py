@@ -17,8 +17,8 @@ import numpy as np
 
 from actgen.config import load_config
 from actgen.envs.create.catalog import NUM_TOOLS
-from actgen.envs.create.splits import create_splits
 from actgen.probes import create as probes
+from actgen.splits import reference_splits
 
 
 def rate(kind: str, tool_ids: np.ndarray, samples: int) -> float:
@@ -40,7 +40,7 @@ def main() -> None:
     rates = {kind: rate(kind, tool_ids, args.samples) for kind in ("state", "video")}
     for kind, value in rates.items():
         print(f"{kind:<6} {value:8.0f} samples/s on one core ({len(tool_ids)} tools x {args.samples} samples)")
-    training = len(create_splits("gran1").train)
+    training = len(reference_splits("create_gran1").train)
     print(f"\nprojected minutes on each preset's workers: {'state':>13} {'(gran1 train)':>14} {'video':>8}")
     for preset in ("smoke", "local", "paper"):
         dataset = load_config("create", preset).create.dataset

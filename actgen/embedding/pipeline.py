@@ -87,7 +87,7 @@ def _learn(run: RunConfig, suite: EnvSuite, dataset: ActionDataset, splits: Spli
     config = run.embedding
     device = resolve_device(config.device)
     torch.manual_seed(run.seed)
-    model = _make_model(run, suite.sample_codec(run)).to(device)
+    model = _make_model(run, suite.sample_codec(run, dataset, splits.train)).to(device)
     fingerprint = _fingerprint(run, dataset)
     data = torch.from_numpy(dataset.gather(splits.train)).to(device)
     trainer = EmbedderTrainer(

@@ -58,8 +58,9 @@ class EnvSuite(ABC):
     def make_vector_env(self, run: RunConfig, num_envs: int, sampler: ActionSetSampler) -> VectorEnv:
         """`num_envs` environments whose episodes draw their action sets from `sampler`."""
 
-    def sample_codec(self, run: RunConfig) -> SampleCodec:
-        """How the learned embedders read this env's dataset samples."""
+    def sample_codec(self, run: RunConfig, dataset: ActionDataset, train_ids: np.ndarray) -> SampleCodec:
+        """How the learned embedders read this env's dataset samples (any statistics it needs
+        come from the training actions only)."""
         raise UserError(f"{self.name} has no learned action embedder; use --set embedding.method=ground_truth")
 
     def embedding_quality(self, run: RunConfig, vectors: np.ndarray, splits: Splits) -> dict[str, float]:

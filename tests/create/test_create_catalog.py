@@ -9,8 +9,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from actgen.envs.create.catalog import FEATURE_PARAMETERS, NO_OP_ID, NUM_TOOLS, TOOL_TYPES, ground_truth_features, tool_catalog
-from actgen.envs.create.splits import create_splits
+from actgen.envs.create.catalog import (
+    FEATURE_PARAMETERS,
+    NO_OP_ID,
+    NUM_TOOLS,
+    TOOL_TYPES,
+    ground_truth_features,
+    tool_catalog,
+)
+from actgen.splits import reference_splits
 
 REFERENCE = Path(__file__).parent / "reference" / "tool_list.csv"
 EXTRA_NAMES = {"friction": "friction", "max_angle": "max_angle", "on_left": "on_left", "ball_mass": "ball_mass", "force": "force", "velocity": "vel"}
@@ -51,7 +58,7 @@ def test_type_counts_and_the_no_op_are_the_originals():
 
 @pytest.mark.parametrize("name, train, val, test", [("gran1", 1098, 507, 506), ("full_clean", 939, 400, 399)])
 def test_reference_splits_are_disjoint_with_the_no_op_in_train(name, train, val, test):
-    splits = create_splits(name)
+    splits = reference_splits(f"create_{name}")
     assert (len(splits.train), len(splits.val), len(splits.test)) == (train, val, test)
     assert NO_OP_ID in splits.train
 
@@ -61,7 +68,7 @@ def tool_types(ids) -> set[str]:
 
 
 def test_full_clean_splits_by_tool_type():
-    splits = create_splits("full_clean")
+    splits = reference_splits("create_full_clean")
     assert tool_types(splits.train) == {"Ramp", "Trampoline", "Fixed_Ball", "Bouncy_Ball", "Hinge_Constrained", "See_Saw", "Cannon", "Bucket"}
     assert tool_types(splits.val) | tool_types(splits.test) == {"Fixed_Triangle", "Bouncy_Triangle", "Hinge", "Fan", "Belt", "Funnel"}
 

@@ -9,11 +9,16 @@ import actgen.envs  # noqa: F401  (registers the ids)
 from actgen.envs.action_sets import FixedSet
 from actgen.envs.create.catalog import NO_OP_ID, ground_truth_features, tool
 from actgen.envs.create.env import DEFAULT_SET_SIZE, CreateEnv, no_op_first
-from actgen.envs.create.game import ALIVE_REWARD, BLOCKED_PENALTY, GOAL_REWARD, PLACED_TOOL_COST
+from actgen.envs.create.game import (
+    ALIVE_REWARD,
+    BLOCKED_PENALTY,
+    GOAL_REWARD,
+    PLACED_TOOL_COST,
+)
 from actgen.envs.create.levels import Level, load_level
 from actgen.envs.create.render import luma
 from actgen.envs.create.scripted import PushScript, all_tools_set, index_in_all_tools
-from actgen.envs.create.splits import create_splits
+from actgen.splits import reference_splits
 
 IDS = ["actgen/CreatePush-v0", "actgen/CreateNavigate-v0", "actgen/CreateObstacle-v0", "actgen/CreateSeesaw-v0"]
 RAMP = 12  # a flat-ish ramp, 14 px long
@@ -48,7 +53,7 @@ def test_every_level_passes_the_gymnasium_checker(env_id, observation):
 
 def test_each_set_has_the_no_op_first_then_distinct_training_tools():
     env = CreateEnv("push")
-    train = set(create_splits("gran1").train.tolist())
+    train = set(reference_splits("create_gran1").train.tolist())
     sets = [env.reset(seed=seed)[1]["action_set"] for seed in range(20)]
     for action_set in sets:
         assert action_set[0] == NO_OP_ID and len(set(action_set.tolist())) == DEFAULT_SET_SIZE

@@ -9,7 +9,16 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from actgen.envs.create.levels import LEVELS, Floor, Level, Ramp, SeeSaw, Wall, build_scene, load_level
+from actgen.envs.create.levels import (
+    LEVELS,
+    Floor,
+    Level,
+    Ramp,
+    SeeSaw,
+    Wall,
+    build_scene,
+    load_level,
+)
 from actgen.envs.create.world import to_world
 from actgen.errors import UserError
 

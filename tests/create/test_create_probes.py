@@ -8,11 +8,11 @@ import pytest
 from actgen.cli import main
 from actgen.config import load_config
 from actgen.envs.create.catalog import NO_OP_ID, NUM_TOOLS, tool
+from actgen.envs.create.world import TIME_STEP
 from actgen.envs.suite import get_suite
 from actgen.errors import UserError
 from actgen.probes import create as probes
 from actgen.probes.store import ActionDataset, read_manifest
-from actgen.envs.create.world import TIME_STEP
 
 SUITE = get_suite("create")
 RAMP = 12

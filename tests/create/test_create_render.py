@@ -7,7 +7,6 @@ from actgen.envs.create.levels import LEVELS, build_scene, load_level
 from actgen.envs.create.render import PALETTE, render
 from actgen.envs.create.render_levels import main
 
-
 TOOL_COLOURS = {PALETTE[key] for key in ("cannon", "bucket", "fixed", "bouncy", "trampoline", "fan", "funnel", "hinge", "belt_left", "belt_right")}
 
 

@@ -22,8 +22,14 @@ from actgen.envs.create.catalog import NO_OP_ID, ground_truth_features, tool
 from actgen.envs.create.game import CreateGame
 from actgen.envs.create.levels import Level, load_level
 from actgen.envs.create.render import render
-from actgen.envs.create.splits import create_splits
-from actgen.envs.create.world import HALF_SIZE, SUBSTEPS_PER_ACTION, TIME_STEP, WORLD_SIZE, to_normalized
+from actgen.envs.create.world import (
+    HALF_SIZE,
+    SUBSTEPS_PER_ACTION,
+    TIME_STEP,
+    WORLD_SIZE,
+    to_normalized,
+)
+from actgen.splits import reference_splits
 
 FRAME_SIZE = int(WORLD_SIZE)
 DEFAULT_SET_SIZE = 50
@@ -36,7 +42,7 @@ PLACEMENT_FEATURES = 3 + ground_truth_features().shape[1]
 
 def default_sampler(set_size: int = DEFAULT_SET_SIZE) -> ActionSetSampler:
     """Sets of the reference `gran1` training tools (the paper's default CREATE split)."""
-    pool = create_splits("gran1").train
+    pool = reference_splits("create_gran1").train
     return UniformSets(pool[pool != NO_OP_ID], set_size)
 
 

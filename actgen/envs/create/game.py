@@ -15,7 +15,13 @@ import numpy as np
 from actgen.envs.create.catalog import ToolSpec
 from actgen.envs.create.levels import Level, build_scene
 from actgen.envs.create.tools import build_tool
-from actgen.envs.create.world import HALF_SIZE, SUBSTEPS_PER_ACTION, Thing, inside_screen, to_world
+from actgen.envs.create.world import (
+    HALF_SIZE,
+    SUBSTEPS_PER_ACTION,
+    Thing,
+    inside_screen,
+    to_world,
+)
 
 ALIVE_REWARD = 0.01
 """Every step, the last one included (`default_reward`)."""

@@ -17,10 +17,23 @@ from importlib import resources
 from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import AfterValidator, BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    AfterValidator,
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    model_validator,
+)
 
 from actgen.envs.create import objects
-from actgen.envs.create.objects import BALL_MASS, BALL_RADIUS, LINE_THICKNESS, SURFACE_ELASTICITY, SURFACE_FRICTION
+from actgen.envs.create.objects import (
+    BALL_MASS,
+    BALL_RADIUS,
+    LINE_THICKNESS,
+    SURFACE_ELASTICITY,
+    SURFACE_FRICTION,
+)
 from actgen.envs.create.render import PALETTE
 from actgen.envs.create.tools import hinge
 from actgen.envs.create.world import Layer, Thing, World, to_world

@@ -34,7 +34,15 @@ from actgen.envs.create.env import CreateEnv
 from actgen.envs.create.game import OVERLAP_DISTANCE, CreateGame
 from actgen.envs.create.objects import BALL_MASS, BALL_RADIUS
 from actgen.envs.create.tools import CANNON_SIZE, build_tool
-from actgen.envs.create.world import GRAVITY, TIME_STEP, WORLD_SIZE, Point, Thing, World, to_normalized
+from actgen.envs.create.world import (
+    GRAVITY,
+    TIME_STEP,
+    WORLD_SIZE,
+    Point,
+    Thing,
+    World,
+    to_normalized,
+)
 
 FLIGHT_STEPS = 600
 """Physics steps of flight considered (20 s)."""

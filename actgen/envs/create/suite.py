@@ -7,18 +7,21 @@ from pathlib import Path
 import numpy as np
 
 from actgen.config import RunConfig
+from actgen.embedding.codecs import GaussianFeatures, SampleCodec
 from actgen.envs.action_sets import ActionSetSampler
 from actgen.envs.create.catalog import NUM_TOOLS, ground_truth_features
 from actgen.envs.create.env import CreateEnv, gym_action
-from actgen.envs.create.splits import create_splits
 from actgen.envs.gym_vector import GymListVectorEnv
 from actgen.envs.suite import EnvSuite
+from actgen.errors import UserError
 from actgen.probes import create as probes
 from actgen.probes.store import ActionDataset
-from actgen.splits import Splits
+from actgen.splits import Splits, reference_splits
 
 PLACEMENT_DIM = 2
 """The continuous part of an action: the (x, y) placement."""
+STATE_SCALE_FLOOR = 1e-3
+"""Added to each state feature's standard deviation, so a constant feature does not divide by zero."""
 
 
 class CreateSuite(EnvSuite):
@@ -27,7 +30,7 @@ class CreateSuite(EnvSuite):
     num_actions = NUM_TOOLS
 
     def splits(self, run: RunConfig) -> Splits:
-        return create_splits(run.create.split)
+        return reference_splits(f"create_{run.create.split}")
 
     def generate_datasets(self, run: RunConfig, run_dir: Path, progress: bool = True) -> None:
         config = run.create.dataset
@@ -37,6 +40,12 @@ class CreateSuite(EnvSuite):
 
     def dataset(self, run: RunConfig, run_dir: Path) -> ActionDataset:
         return ActionDataset(self._dataset_dir(run_dir, run.create.embedding_input))
+
+    def sample_codec(self, run: RunConfig, dataset: ActionDataset, train_ids: np.ndarray) -> SampleCodec:
+        if run.create.embedding_input != "state":
+            raise UserError("a learned embedder of CREATE videos is not built yet; use create.embedding_input=state")
+        states = dataset.gather(train_ids).reshape(-1, dataset.manifest.sample_shape[-1])
+        return GaussianFeatures(offset=states.mean(axis=0), scale=states.std(axis=0) + STATE_SCALE_FLOOR)
 
     def ground_truth_features(self, run: RunConfig) -> np.ndarray:
         return ground_truth_features().copy()

@@ -46,7 +46,7 @@ class GridworldSuite(EnvSuite):
     def make_vector_env(self, run: RunConfig, num_envs: int, sampler: ActionSetSampler) -> GridworldVector:
         return GridworldVector(num_envs, sampler, run.gridworld.max_steps)
 
-    def sample_codec(self, run: RunConfig) -> SampleCodec:
+    def sample_codec(self, run: RunConfig, dataset: ActionDataset, train_ids: np.ndarray) -> SampleCodec:
         size = run.gridworld.dataset.grid_size
         if run.gridworld.encoding == "onehot":
             return OneHotCoordinates(coordinates=2, classes=size)
