@@ -36,6 +36,14 @@ def _parser() -> argparse.ArgumentParser:
     embed = commands.add_parser("embed", help="train the action embedder and write the embeddings of every action")
     _add_run_options(embed)
     embed.set_defaults(command=_embed)
+
+    evaluate = commands.add_parser("eval", help="evaluate a run's trained policy again, on any split")
+    evaluate.add_argument("--run", required=True, type=Path, metavar="DIR", help="a run directory with a trained policy")
+    evaluate.add_argument("--split", default="test", choices=("train", "val", "test"))
+    evaluate.add_argument("--episodes", type=int, default=None, help="episodes to run (default: the run's final evaluation count)")
+    evaluate.add_argument("--weights", default="best", choices=("best", "latest"),
+                          help="the best validated version (default) or the learner's latest checkpoint")
+    evaluate.set_defaults(command=_eval)
     return parser
 
 
@@ -72,6 +80,24 @@ def _embed(args: argparse.Namespace) -> int:
 
     config = _prepare_run(args)
     build_embeddings(config, args.run, progress=not args.quiet)
+    return 0
+
+
+def _eval(args: argparse.Namespace) -> int:
+    from actgen.config import load_saved_config
+    from actgen.embedding.table import EmbeddingTable
+    from actgen.policy.evaluate import SplitEvaluator
+    from actgen.runs import CONFIG_FILE, load_policy_weights
+
+    config = load_saved_config(args.run / CONFIG_FILE)
+    table = EmbeddingTable.load(args.run / "embeddings.npz")
+    version, tensors = load_policy_weights(args.run, args.weights)
+    episodes = args.episodes or config.evaluator.final_episodes
+    if episodes < 1:
+        raise UserError("--episodes must be at least 1")
+    result = SplitEvaluator(config, table)(tensors, args.split, episodes)
+    print(f"{config.env} {args.split} ({args.weights} weights, version {version}): {result.score:.4f} ± {result.ci95:.4f} "
+          f"over {result.episodes} episodes (mean return {result.episode_return:.4f})")
     return 0
 
 

@@ -16,11 +16,11 @@ from typing import Any, Literal
 
 from pydantic import ValidationError
 
-from actgen.errors import UserError
 from actgen.envs.create.config import CreateConfig
 from actgen.envs.gridworld.config import GridworldConfig
 from actgen.envs.recommender.config import RecommenderConfig
 from actgen.envs.stacking.config import StackingConfig
+from actgen.errors import UserError
 from actgen.section import Section
 
 ENVS = ("gridworld", "recommender", "create", "stacking")

@@ -4,8 +4,14 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numpy as np
+import torch
+from safetensors import safe_open
+
 from actgen.config import RunConfig
+from actgen.errors import UserError
 from actgen.fileio import atomic_write_bytes, ensure_writable_dir
+from actgen.ppo.learner import load_checkpoint_state
 
 CONFIG_FILE = "config.json"
 
@@ -22,3 +28,23 @@ def run_id_of(run_dir: str | Path) -> str:
     and '-' replaced by '_'."""
     name = Path(run_dir).resolve().name
     return "".join(c if c.isalnum() or c in "_.-" else "_" for c in name) or "run"
+
+
+BEST_WEIGHTS = Path("checkpoints") / "best.safetensors"
+LEARNER_CHECKPOINT = Path("checkpoints") / "learner.pt"
+
+
+def load_policy_weights(run_dir: str | Path, which: str) -> tuple[int, dict[str, np.ndarray]]:
+    """(version, tensors) of a run's policy: the best validated ("best") or the learner's latest."""
+    run_dir = Path(run_dir)
+    if which == "best":
+        path = run_dir / BEST_WEIGHTS
+        try:
+            with safe_open(path, framework="numpy") as weights:
+                return int(weights.metadata()["version"]), {name: weights.get_tensor(name) for name in weights.keys()}
+        except FileNotFoundError:
+            raise UserError(f"no best weights at {path}: has the run validated a version yet?") from None
+        except Exception as error:  # safetensors raises its own types for a damaged file
+            raise UserError(f"corrupt weights file {path}: {error}") from None
+    state = load_checkpoint_state(run_dir / LEARNER_CHECKPOINT, torch.device("cpu"))
+    return int(state["version"]), {name: tensor.to(torch.float32).numpy() for name, tensor in state["policy"].items()}

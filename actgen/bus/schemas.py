@@ -6,7 +6,16 @@ from typing import Any
 
 import numpy as np
 
-from actgen.bus.codec import WILDCARD, Array, ArrayMap, Context, Rejected, Scalar, ScalarMap, Schema
+from actgen.bus.codec import (
+    WILDCARD,
+    Array,
+    ArrayMap,
+    Context,
+    Rejected,
+    Scalar,
+    ScalarMap,
+    Schema,
+)
 
 NAME = Scalar(str, max_length=128)
 COUNT = Scalar(int, low=0)

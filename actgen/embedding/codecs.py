@@ -67,8 +67,8 @@ class GaussianFeatures(SampleCodec):
     def __init__(self, offset: np.ndarray, scale: np.ndarray):
         super().__init__()
         self.features = len(offset)
-        self.register_buffer("offset", torch.as_tensor(offset, dtype=torch.float32))
-        self.register_buffer("scale", torch.as_tensor(scale, dtype=torch.float32))
+        self.register_buffer("offset", torch.tensor(offset, dtype=torch.float32))
+        self.register_buffer("scale", torch.tensor(scale, dtype=torch.float32))
         self.logvar = nn.Parameter(torch.zeros(self.features))
 
     def inputs(self, raw: torch.Tensor) -> torch.Tensor:

@@ -48,7 +48,7 @@ class TrajectoryDecoder(nn.Module):
 
     def __init__(self, codec: SampleCodec, condition_dim: int, hidden: int):
         super().__init__()
-        self.codec = codec
+        self.feedback = codec.feedback  # a function, so the codec's parameters belong to the model once
         self.condition = relu_linear(condition_dim, hidden)
         self.step_in = relu_linear(codec.features, hidden)
         self.step_mlp = ResidualMLP(hidden, 2)
@@ -65,7 +65,7 @@ class TrajectoryDecoder(nn.Module):
             memory = self.cell(context * features, memory)
             prediction = self.out(self.out_mlp(memory[0]))
             predictions.append(prediction)
-            step = self.codec.feedback(prediction)
+            step = self.feedback(prediction)
         return torch.stack(predictions, dim=1)
 
 

@@ -13,7 +13,12 @@ from pathlib import Path
 import numpy as np
 
 from actgen.envs.gridworld.config import GridDatasetConfig
-from actgen.envs.gridworld.dynamics import DIRECTION_DELTAS, MOVES_PER_ACTION, NUM_ACTIONS, macro_moves
+from actgen.envs.gridworld.dynamics import (
+    DIRECTION_DELTAS,
+    MOVES_PER_ACTION,
+    NUM_ACTIONS,
+    macro_moves,
+)
 from actgen.probes.store import ActionDataset, Manifest, action_rng, generate
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 from functools import partial
 from pathlib import Path
 
+import mujoco  # noqa: E402
 import numpy as np
 
 from actgen.envs.stacking import gl  # noqa: F401  (chooses the OpenGL backend before mujoco is imported)
@@ -20,8 +21,6 @@ from actgen.envs.stacking.mjcf import single_shape_xml
 from actgen.envs.stacking.rendering import SceneRenderer, orbit_camera
 from actgen.envs.stacking.shapes import NUM_SHAPES, shape
 from actgen.probes.store import ActionDataset, Manifest, action_rng, generate
-
-import mujoco  # noqa: E402
 
 CAMERA_RADIUS = 2.0
 CAMERA_HEIGHT_RANGE = (0.5, 2.0)

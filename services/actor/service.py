@@ -7,7 +7,6 @@ import zlib
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from actgen.bus import schemas
 from actgen.bus.codec import encode

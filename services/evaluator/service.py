@@ -16,11 +16,11 @@ from actgen.config import RunConfig
 from actgen.envs.suite import get_suite
 from actgen.fileio import atomic_write_bytes, atomic_write_json
 from actgen.policy.evaluate import EvalResult, SplitEvaluator
+from actgen.runs import BEST_WEIGHTS
 from actgen.splits import SPLIT_NAMES
 from services.common import fetch_embeddings, weights_context
 
 RESULTS_FILE = "results.json"
-BEST_WEIGHTS = Path("checkpoints") / "best.safetensors"
 FINAL_ORDER = ("test", "val", "train")
 
 

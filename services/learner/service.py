@@ -18,15 +18,14 @@ from actgen.envs.suite import get_suite
 from actgen.policy.build import make_policy
 from actgen.ppo.learner import PPOLearner, UpdateReport
 from actgen.ppo.rollout import Rollout
+from actgen.runs import LEARNER_CHECKPOINT
 from services.common import fetch_embeddings
-
-CHECKPOINT = Path("checkpoints") / "learner.pt"
 
 
 class LearnerService:
     def __init__(self, node: Node, run: RunConfig, run_dir: Path, instance: str):
         self.node, self.run_config, self.run_dir = node, run, run_dir
-        self.checkpoint = run_dir / CHECKPOINT
+        self.checkpoint = run_dir / LEARNER_CHECKPOINT
 
     def run(self) -> None:
         suite = get_suite(self.run_config.env)

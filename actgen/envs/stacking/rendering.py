@@ -9,12 +9,11 @@ from __future__ import annotations
 
 import weakref
 
+import mujoco  # noqa: E402  (after actgen.envs.stacking.gl, which chooses the OpenGL backend)
 import numpy as np
+from mujoco import gl_context  # noqa: E402
 
 from actgen.envs.stacking.gl import rendering_error
-
-import mujoco  # noqa: E402  (after actgen.envs.stacking.gl, which chooses the OpenGL backend)
-from mujoco import gl_context  # noqa: E402
 
 MAX_SCENE_GEOMS = 256
 """Room for the decorative geoms MuJoCo adds to a scene, well above the 25 or so bodies drawn."""

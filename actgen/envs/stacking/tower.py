@@ -10,14 +10,13 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import mujoco  # noqa: E402
 import numpy as np
 
 from actgen.envs.stacking import gl  # noqa: F401  (chooses the OpenGL backend before mujoco is imported)
 from actgen.envs.stacking.config import SettleConfig
 from actgen.envs.stacking.mjcf import TABLE_TOP_Z, hull_name, scene_xml, slot_name
 from actgen.envs.stacking.shapes import shape
-
-import mujoco  # noqa: E402
 
 DROP_GAP_FRACTION = 0.1
 """A shape is dropped with its bounding sphere this fraction of its scale below the top (`subtract_dist`)."""
