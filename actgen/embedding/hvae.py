@@ -48,7 +48,9 @@ class TrajectoryDecoder(nn.Module):
 
     def __init__(self, codec: SampleCodec, condition_dim: int, hidden: int):
         super().__init__()
-        self.feedback = codec.feedback  # a function, so the codec's parameters belong to the model once
+        # Functions, not the codec itself, so that its parameters belong to the model once.
+        self.predict = codec.prediction
+        self.feedback = codec.feedback
         self.condition = relu_linear(condition_dim, hidden)
         self.step_in = relu_linear(codec.features, hidden)
         self.step_mlp = ResidualMLP(hidden, 2)
@@ -63,7 +65,7 @@ class TrajectoryDecoder(nn.Module):
         for _ in range(steps):
             features = self.step_mlp(torch.relu(self.step_in(step)))
             memory = self.cell(context * features, memory)
-            prediction = self.out(self.out_mlp(memory[0]))
+            prediction = self.predict(self.out(self.out_mlp(memory[0])), step)
             predictions.append(prediction)
             step = self.feedback(prediction)
         return torch.stack(predictions, dim=1)

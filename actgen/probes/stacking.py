@@ -12,10 +12,9 @@ from __future__ import annotations
 from functools import partial
 from pathlib import Path
 
-import mujoco  # noqa: E402
+import mujoco
 import numpy as np
 
-from actgen.envs.stacking import gl  # noqa: F401  (chooses the OpenGL backend before mujoco is imported)
 from actgen.envs.stacking.config import StackingDatasetConfig
 from actgen.envs.stacking.mjcf import single_shape_xml
 from actgen.envs.stacking.rendering import SceneRenderer, orbit_camera

@@ -9,9 +9,9 @@ from __future__ import annotations
 
 import weakref
 
-import mujoco  # noqa: E402  (after actgen.envs.stacking.gl, which chooses the OpenGL backend)
+import mujoco
 import numpy as np
-from mujoco import gl_context  # noqa: E402
+from mujoco import gl_context
 
 from actgen.envs.stacking.gl import rendering_error
 

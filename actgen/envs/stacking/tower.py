@@ -10,10 +10,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
-import mujoco  # noqa: E402
+import mujoco
 import numpy as np
 
-from actgen.envs.stacking import gl  # noqa: F401  (chooses the OpenGL backend before mujoco is imported)
 from actgen.envs.stacking.config import SettleConfig
 from actgen.envs.stacking.mjcf import TABLE_TOP_Z, hull_name, scene_xml, slot_name
 from actgen.envs.stacking.shapes import shape
