@@ -46,8 +46,17 @@ class EmbeddingConfig(Section):
     samples_per_action: int = 672
     """Samples S drawn (without replacement) from an action's dataset per training item."""
     lr: float = 1e-3
+    lr_final_fraction: float = 1.0
+    """The learning rate decays linearly over the epochs to lr * lr_final_fraction (1: constant,
+    as in the paper's code, which trains for 10,000 epochs; short CPU runs settle better with decay)."""
+    kl_warmup_epochs: int = 0
+    """The KL terms' weight rises linearly from 0 to 1 over these first epochs (0: no warm-up),
+    so that the decoder learns to use the latents before they are pulled to the prior."""
     grad_clamp: float = 0.5
     """Gradients are clamped elementwise to [-grad_clamp, grad_clamp]."""
+    ema_decay: float = 0.0
+    """The embeddings come from an exponential moving average of the weights, updated every
+    batch with this decay (0: from the last weights); it smooths out the last batches' noise."""
     checkpoint_every: int = 100
     """Epochs between checkpoints of the embedder's training (it resumes from the last one)."""
     clusters: int = 10
@@ -63,6 +72,9 @@ class PolicyConfig(Section):
     action_proj_dim: int = 64
     param_entropy_coef: float = 0.1
     """Weight of the continuous parameters' entropy within the policy's entropy (reference §3.3)."""
+    standardize_embeddings: bool = True
+    """Give the policy embeddings shifted and scaled to zero mean and unit variance per dimension,
+    with statistics of the training actions only (the paper's code feeds them raw)."""
 
 
 class PPOConfig(Section):

@@ -31,11 +31,6 @@ class SampleCodec(nn.Module, ABC):
     def log_likelihood(self, prediction: torch.Tensor, raw: torch.Tensor) -> torch.Tensor:
         """log p(steps 1..T-1 | prediction [..., T-1, features]), summed over steps: shape [...]."""
 
-    def prediction(self, output: torch.Tensor, previous: torch.Tensor) -> torch.Tensor:
-        """The decoder's prediction of a step from its raw output and the previous step's input
-        (by default the output itself)."""
-        return output
-
     @abstractmethod
     def feedback(self, prediction: torch.Tensor) -> torch.Tensor:
         """The next decoder input made from one step's prediction [..., features]."""
@@ -67,14 +62,10 @@ class OneHotCoordinates(SampleCodec):
 class GaussianFeatures(SampleCodec):
     """Real-valued features, standardised by a fixed offset and scale for the networks, and
     reconstructed under a diagonal Gaussian in the data's own units with one learned
-    log-variance per feature (clamped, so the data's units set the finest resolution).
+    log-variance per feature (clamped, so the data's units set the finest resolution)."""
 
-    With `residual`, the decoder predicts each step as a change from the step before, which is
-    what an action does to a state; the likelihood is still of the states themselves."""
-
-    def __init__(self, offset: np.ndarray, scale: np.ndarray, residual: bool = True):
+    def __init__(self, offset: np.ndarray, scale: np.ndarray):
         super().__init__()
-        self.residual = residual
         self.features = len(offset)
         self.register_buffer("offset", torch.tensor(offset, dtype=torch.float32))
         self.register_buffer("scale", torch.tensor(scale, dtype=torch.float32))
@@ -88,9 +79,6 @@ class GaussianFeatures(SampleCodec):
         logvar = self.logvar.clamp(*LOGVAR_RANGE)
         log_density = -0.5 * (error**2 * torch.exp(-logvar) + logvar + math.log(2 * math.pi))
         return log_density.sum(dim=(-2, -1))
-
-    def prediction(self, output: torch.Tensor, previous: torch.Tensor) -> torch.Tensor:
-        return previous + output if self.residual else output
 
     def feedback(self, prediction: torch.Tensor) -> torch.Tensor:
         return prediction

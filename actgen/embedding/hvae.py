@@ -36,10 +36,11 @@ class ElboTerms:
     kl_action: torch.Tensor
     kl_instance: torch.Tensor
 
-    def loss(self, reconstruction_weight: float = 1.0) -> torch.Tensor:
-        """The training loss: KL / w - w * reconstruction (w > 1 early in training, reference §1.3)."""
+    def loss(self, reconstruction_weight: float = 1.0, kl_weight: float = 1.0) -> torch.Tensor:
+        """The training loss: kl_weight * KL / w - w * reconstruction (w > 1 early in training,
+        reference §1.3; kl_weight < 1 during a warm-up)."""
         kl = self.kl_action + self.kl_instance
-        return kl / reconstruction_weight - reconstruction_weight * self.reconstruction
+        return kl_weight * kl / reconstruction_weight - reconstruction_weight * self.reconstruction
 
 
 class TrajectoryDecoder(nn.Module):
@@ -48,9 +49,7 @@ class TrajectoryDecoder(nn.Module):
 
     def __init__(self, codec: SampleCodec, condition_dim: int, hidden: int):
         super().__init__()
-        # Functions, not the codec itself, so that its parameters belong to the model once.
-        self.predict = codec.prediction
-        self.feedback = codec.feedback
+        self.feedback = codec.feedback  # a function, so the codec's parameters belong to the model once
         self.condition = relu_linear(condition_dim, hidden)
         self.step_in = relu_linear(codec.features, hidden)
         self.step_mlp = ResidualMLP(hidden, 2)
@@ -65,7 +64,7 @@ class TrajectoryDecoder(nn.Module):
         for _ in range(steps):
             features = self.step_mlp(torch.relu(self.step_in(step)))
             memory = self.cell(context * features, memory)
-            prediction = self.predict(self.out(self.out_mlp(memory[0])), step)
+            prediction = self.out(self.out_mlp(memory[0]))
             predictions.append(prediction)
             step = self.feedback(prediction)
         return torch.stack(predictions, dim=1)

@@ -95,7 +95,7 @@ def _learn(run: RunConfig, suite: EnvSuite, dataset: ActionDataset, splits: Spli
         checkpoint=run_dir / MODEL_DIR / "checkpoint.pt", fingerprint=fingerprint,
     )
     report = trainer.run(progress)
-    model.eval()
+    model = trainer.trained_model().eval()
     vectors = np.stack([model.embed(torch.from_numpy(np.array(dataset.samples(a))).to(device)).cpu().numpy() for a in range(dataset.num_actions)])
     _save_model(model, run_dir / MODEL_DIR, {"method": config.method, "fingerprint": fingerprint, "embedding": config.model_dump()})
     return vectors, report

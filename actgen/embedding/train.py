@@ -9,6 +9,7 @@ from pathlib import Path
 
 import torch
 from torch import nn
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 from tqdm import tqdm
 
 from actgen.config import EmbeddingConfig
@@ -60,8 +61,13 @@ class EmbedderTrainer:
         self.optimizer = torch.optim.RAdam(model.parameters(), lr=config.lr)
         self.generator = torch.Generator(device=data.device).manual_seed(seed)
         torch.manual_seed(seed)
+        self.average = AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(config.ema_decay), use_buffers=True) if config.ema_decay else None
         self.epoch = 0
         self.batches_per_epoch = data.shape[0] // config.batch_actions
+
+    def trained_model(self) -> nn.Module:
+        """The model to embed with: the moving average of the weights, or the weights themselves."""
+        return self.average.module if self.average is not None else self.model
 
     def run(self, progress: bool = True) -> TrainingReport:
         self._resume()
@@ -93,14 +99,20 @@ class EmbedderTrainer:
     def _train_epoch(self) -> ElboTerms:
         self.model.train()
         weight = reconstruction_weight(self.epoch)
+        kl_weight = min(1.0, self.epoch / self.config.kl_warmup_epochs) if self.config.kl_warmup_epochs else 1.0
+        progress = self.epoch / max(1, self.config.epochs - 1)
+        for group in self.optimizer.param_groups:
+            group["lr"] = self.config.lr * (1.0 - (1.0 - self.config.lr_final_fraction) * progress)
         order = torch.randperm(self.data.shape[0], generator=self.generator, device=self.data.device)
         for batch in range(self.batches_per_epoch):
             actions = order[batch * self.config.batch_actions : (batch + 1) * self.config.batch_actions]
             terms = self.model.elbo_terms(self._batch(actions))
             self.optimizer.zero_grad(set_to_none=True)
-            terms.loss(weight).backward()
+            terms.loss(weight, kl_weight).backward()
             nn.utils.clip_grad_value_(self.model.parameters(), self.config.grad_clamp)
             self.optimizer.step()
+            if self.average is not None:
+                self.average.update_parameters(self.model)
         return terms
 
     @torch.no_grad()
@@ -126,6 +138,7 @@ class EmbedderTrainer:
             "fingerprint": self.fingerprint,
             "epoch": self.epoch,
             "model": self.model.state_dict(),
+            "average": self.average.state_dict() if self.average is not None else {},
             "optimizer": self.optimizer.state_dict(),
             "generator": self.generator.get_state(),
             "torch_rng": torch.get_rng_state(),
@@ -144,6 +157,8 @@ class EmbedderTrainer:
         if state.get("fingerprint") != self.fingerprint:
             raise UserError(f"embedder checkpoint {self.checkpoint} was made with other settings; delete it to train from scratch")
         self.model.load_state_dict(state["model"])
+        if self.average is not None:
+            self.average.load_state_dict(state["average"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.generator.set_state(state["generator"].cpu())
         torch.set_rng_state(state["torch_rng"].cpu())

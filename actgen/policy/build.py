@@ -2,9 +2,24 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from actgen.config import RunConfig
+from actgen.embedding.table import EmbeddingTable
 from actgen.envs.vector import VectorEnv
 from actgen.policy.utility import UtilityPolicy
+
+STD_FLOOR = 1e-6
+"""Added to each dimension's standard deviation before dividing by it."""
+
+
+def policy_embeddings(run: RunConfig, table: EmbeddingTable) -> np.ndarray:
+    """The action embeddings as the policy sees them: float32 [A, d]."""
+    vectors = np.array(table.vectors, dtype=np.float32)
+    if not run.policy.standardize_embeddings:
+        return vectors
+    train = vectors[table.splits.train]
+    return ((vectors - train.mean(axis=0)) / (train.std(axis=0) + STD_FLOOR)).astype(np.float32)
 
 
 def make_policy(run: RunConfig, env: VectorEnv, embedding_dim: int) -> UtilityPolicy:

@@ -15,7 +15,7 @@ from actgen.envs.action_sets import UniformSets
 from actgen.envs.suite import get_suite
 from actgen.envs.vector import VectorEnv
 from actgen.policy.agent import Agent
-from actgen.policy.build import make_policy
+from actgen.policy.build import make_policy, policy_embeddings
 
 Z_95 = 1.959964
 
@@ -71,7 +71,7 @@ class SplitEvaluator:
         self.suite = get_suite(run.env)
         self.splits = table.splits
         probe = self.make_env("val", 1)
-        self.agent = Agent(make_policy(run, probe, table.dim), np.array(table.vectors), device or torch.device("cpu"), run.seed,
+        self.agent = Agent(make_policy(run, probe, table.dim), policy_embeddings(run, table), device or torch.device("cpu"), run.seed,
                            deterministic=run.evaluator.deterministic)
         probe.close()
 

@@ -17,7 +17,7 @@ from actgen.envs.action_sets import training_sampler
 from actgen.envs.suite import get_suite
 from actgen.envs.vector import EpisodeSummary
 from actgen.policy.agent import Agent
-from actgen.policy.build import make_policy
+from actgen.policy.build import make_policy, policy_embeddings
 from actgen.ppo.rollout import RolloutCollector
 from services.common import fetch_embeddings, weights_context
 
@@ -41,7 +41,7 @@ class ActorService:
         sampler = training_sampler(run.sampling.mode, splits.train, table.cluster[splits.train], run.sampling.set_size, run.sampling.cluster_fraction)
         self.env = suite.make_vector_env(run, run.actor.envs_per_actor, sampler)
         seed = actor_seed(run.seed, self.instance)
-        self.agent = Agent(make_policy(run, self.env, table.dim), np.array(table.vectors), resolve_device("cpu"), seed)
+        self.agent = Agent(make_policy(run, self.env, table.dim), policy_embeddings(run, table), resolve_device("cpu"), seed)
         self.model_id = table.model_id
         self.tensors = {name: tensor.numpy() for name, tensor in self.agent.policy.state_dict().items()}
         self.weights = node.inbox(node.keys.weights, schemas.WEIGHTS, capacity=2, latest_only=True)

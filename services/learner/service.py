@@ -15,7 +15,7 @@ from actgen.config import RunConfig
 from actgen.devices import resolve_device
 from actgen.envs.action_sets import FixedSet
 from actgen.envs.suite import get_suite
-from actgen.policy.build import make_policy
+from actgen.policy.build import make_policy, policy_embeddings
 from actgen.ppo.learner import PPOLearner, UpdateReport
 from actgen.ppo.rollout import Rollout
 from actgen.runs import LEARNER_CHECKPOINT
@@ -36,7 +36,7 @@ class LearnerService:
         self.observation = probe.observation_space
         policy = make_policy(self.run_config, probe, table.dim)
         probe.close()
-        self.learner = PPOLearner(policy, torch.from_numpy(np.array(table.vectors)), self.run_config, resolve_device(self.run_config.ppo.device))
+        self.learner = PPOLearner(policy, torch.from_numpy(policy_embeddings(self.run_config, table)), self.run_config, resolve_device(self.run_config.ppo.device))
         if self.checkpoint.exists():
             self.learner.load_checkpoint(self.checkpoint)
         self.model_id = table.model_id
