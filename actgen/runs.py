@@ -47,4 +47,4 @@ def load_policy_weights(run_dir: str | Path, which: str) -> tuple[int, dict[str,
         except Exception as error:  # safetensors raises its own types for a damaged file
             raise UserError(f"corrupt weights file {path}: {error}") from None
     state = load_checkpoint_state(run_dir / LEARNER_CHECKPOINT, torch.device("cpu"))
-    return int(state["version"]), {name: tensor.to(torch.float32).numpy() for name, tensor in state["policy"].items()}
+    return int(state["version"]), {name: tensor.numpy() for name, tensor in state["policy"].items()}

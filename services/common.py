@@ -74,5 +74,5 @@ def fetch_embeddings(node: Node, num_actions: int) -> EmbeddingTable | None:
 
 def weights_context(model_id: str, tensors: dict[str, np.ndarray], current_version: int | None = None) -> Context:
     """What a weights message must match: these embeddings and this policy's tensor shapes."""
-    return Context(model_id=model_id, tensor_shapes={name: tuple(array.shape) for name, array in tensors.items()},
+    return Context(model_id=model_id, tensor_shapes={name: (tuple(array.shape), array.dtype.name) for name, array in tensors.items()},
                    current_version=current_version)

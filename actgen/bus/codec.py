@@ -46,7 +46,8 @@ class Context:
     observation_dtype: str | None = None
     current_version: int | None = None
     model_id: str | None = None
-    tensor_shapes: Mapping[str, tuple[int, ...]] | None = None
+    tensor_shapes: Mapping[str, tuple[tuple[int, ...], str]] | None = None
+    """The (shape, dtype name) of every tensor of the receiver's model."""
 
 
 @dataclass(frozen=True)
@@ -73,7 +74,7 @@ class Array:
 class ArrayMap:
     """A map from names to float arrays (a model's tensors)."""
 
-    dtypes: tuple[str, ...] = ("float32",)
+    dtypes: tuple[str, ...] = ("float32", "float64")
     max_items: int = 1024
 
 

@@ -76,9 +76,9 @@ def _check_weights(body: dict[str, Any], context: Context) -> None:
         tensors = body["tensors"]
         if tensors.keys() != context.tensor_shapes.keys():
             raise Rejected("bad_tensors", "tensor names differ from the policy's")
-        for name, shape in context.tensor_shapes.items():
-            if tuple(tensors[name].shape) != tuple(shape):
-                raise Rejected("bad_shape", f"tensor {name} is {list(tensors[name].shape)}, expected {list(shape)}")
+        for name, (shape, dtype) in context.tensor_shapes.items():
+            if tuple(tensors[name].shape) != tuple(shape) or tensors[name].dtype.name != dtype:
+                raise Rejected("bad_tensors", f"tensor {name} is {tensors[name].dtype.name}{list(tensors[name].shape)}, expected {dtype}{list(shape)}")
 
 
 WEIGHTS = Schema(

@@ -20,7 +20,7 @@ class Agent:
         self._keys: torch.Tensor | None = None
 
     def load_weights(self, tensors: Mapping[str, np.ndarray]) -> None:
-        state = {name: torch.as_tensor(np.array(array)).to(self.policy.state_dict()[name].dtype) for name, array in tensors.items()}
+        state = {name: torch.from_numpy(np.array(array)) for name, array in tensors.items()}
         self.policy.load_state_dict(state)
         self._keys = None
 

@@ -118,8 +118,8 @@ class PPOLearner:
         return torch.from_numpy(np.array(array)).to(self.device)
 
     def weights(self) -> dict[str, np.ndarray]:
-        """The policy's tensors (parameters and normaliser statistics) as float32 arrays."""
-        return {name: tensor.detach().cpu().to(torch.float32).numpy() for name, tensor in self.policy.state_dict().items()}
+        """The policy's tensors: float32 parameters and float64 normaliser statistics."""
+        return {name: tensor.detach().cpu().numpy() for name, tensor in self.policy.state_dict().items()}
 
     def save_checkpoint(self, path: Path) -> None:
         state = {
