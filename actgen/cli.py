@@ -76,9 +76,12 @@ def _datasets(args: argparse.Namespace) -> int:
 
 
 def _embed(args: argparse.Namespace) -> int:
+    import torch
+
     from actgen.embedding.pipeline import build_embeddings
 
     config = _prepare_run(args)
+    torch.set_num_threads(config.embedding.torch_threads)
     build_embeddings(config, args.run, progress=not args.quiet)
     return 0
 

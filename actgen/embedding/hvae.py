@@ -110,8 +110,15 @@ class HierarchicalVAE(nn.Module):
         self.prior = InstanceNetwork(action_dim, hidden_dim, instance_dim)
         self.decoder = TrajectoryDecoder(codec, instance_dim + action_dim, hidden_dim)
 
-    def elbo_terms(self, raw: torch.Tensor) -> ElboTerms:
-        """The ELBO of a batch of action datasets, raw [B actions, S samples, T steps, ...]."""
+    def elbo_terms(self, raw: torch.Tensor, dataset_size: int | None = None) -> ElboTerms:
+        """The ELBO of a batch of action datasets, raw [B actions, S samples, T steps, ...], per sample.
+
+        When the S samples are drawn from a dataset of `dataset_size` samples per action, the
+        reconstruction and instance terms of the S samples estimate those of the whole dataset,
+        while q(c | D) pays its KL once per dataset: per sample, KL(c) / dataset_size. (Weighting
+        it by 1 / S instead would make the action latent S / dataset_size times dearer than the
+        paper's Eq. 1, and small subsamples then leave it unused.)
+        """
         actions, samples, steps = raw.shape[:3]
         x = self.codec.inputs(raw)
         h = self.encoder(x.flatten(0, 1)).unflatten(0, (actions, samples))
@@ -125,7 +132,7 @@ class HierarchicalVAE(nn.Module):
         count = actions * samples
         return ElboTerms(
             reconstruction=self.codec.log_likelihood(prediction, raw).sum() / count,
-            kl_action=gaussian_kl(c_mean, c_logvar).sum() / count,
+            kl_action=gaussian_kl(c_mean, c_logvar).sum() / (actions * (dataset_size or samples)),
             kl_instance=gaussian_kl(z_mean, z_logvar, prior_mean, prior_logvar).sum() / count,
         )
 

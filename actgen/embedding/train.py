@@ -106,7 +106,7 @@ class EmbedderTrainer:
         order = torch.randperm(self.data.shape[0], generator=self.generator, device=self.data.device)
         for batch in range(self.batches_per_epoch):
             actions = order[batch * self.config.batch_actions : (batch + 1) * self.config.batch_actions]
-            terms = self.model.elbo_terms(self._batch(actions))
+            terms = self.model.elbo_terms(self._batch(actions), dataset_size=self.data.shape[1])
             self.optimizer.zero_grad(set_to_none=True)
             terms.loss(weight, kl_weight).backward()
             nn.utils.clip_grad_value_(self.model.parameters(), self.config.grad_clamp)
@@ -119,7 +119,7 @@ class EmbedderTrainer:
     def _evaluate_batch(self) -> ElboTerms:
         self.model.eval()
         actions = torch.randperm(self.data.shape[0], generator=self.generator, device=self.data.device)[: self.config.batch_actions]
-        return self.model.elbo_terms(self._batch(actions))
+        return self.model.elbo_terms(self._batch(actions), dataset_size=self.data.shape[1])
 
     def _batch(self, actions: torch.Tensor) -> torch.Tensor:
         samples_per_action = self.data.shape[1]

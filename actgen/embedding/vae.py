@@ -23,8 +23,10 @@ class TrajectoryVAE(nn.Module):
         self.posterior = nn.Linear(encoder_dim, 2 * latent_dim)
         self.decoder = TrajectoryDecoder(codec, latent_dim, hidden_dim)
 
-    def elbo_terms(self, raw: torch.Tensor) -> ElboTerms:
-        """The ELBO of a batch of trajectories, raw [N, T, ...] (any mix of actions)."""
+    def elbo_terms(self, raw: torch.Tensor, dataset_size: int | None = None) -> ElboTerms:
+        """The ELBO of a batch of trajectories, raw [N, T, ...] (any mix of actions); every
+        trajectory is its own datum, so `dataset_size` (of the hierarchical model's interface)
+        plays no part."""
         x = self.codec.inputs(raw)
         mean, logvar = self.posterior(self.encoder(x)).chunk(2, dim=-1)
         prediction = self.decoder(reparameterise(mean, logvar), x[:, 0], raw.shape[1] - 1)
