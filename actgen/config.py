@@ -46,12 +46,6 @@ class EmbeddingConfig(Section):
     samples_per_action: int = 672
     """Samples S drawn (without replacement) from an action's dataset per training item."""
     lr: float = 1e-3
-    lr_final_fraction: float = 1.0
-    """The learning rate decays linearly over the epochs to lr * lr_final_fraction (1: constant,
-    as in the paper's code, which trains for 10,000 epochs; short CPU runs settle better with decay)."""
-    kl_warmup_epochs: int = 0
-    """The KL terms' weight rises linearly from 0 to 1 over these first epochs (0: no warm-up),
-    so that the decoder learns to use the latents before they are pulled to the prior."""
     grad_clamp: float = 0.5
     """Gradients are clamped elementwise to [-grad_clamp, grad_clamp]."""
     ema_decay: float = 0.0

@@ -36,11 +36,10 @@ class ElboTerms:
     kl_action: torch.Tensor
     kl_instance: torch.Tensor
 
-    def loss(self, reconstruction_weight: float = 1.0, kl_weight: float = 1.0) -> torch.Tensor:
-        """The training loss: kl_weight * KL / w - w * reconstruction (w > 1 early in training,
-        reference §1.3; kl_weight < 1 during a warm-up)."""
+    def loss(self, reconstruction_weight: float = 1.0) -> torch.Tensor:
+        """The training loss: KL / w - w * reconstruction (w > 1 early in training, reference §1.3)."""
         kl = self.kl_action + self.kl_instance
-        return kl_weight * kl / reconstruction_weight - reconstruction_weight * self.reconstruction
+        return kl / reconstruction_weight - reconstruction_weight * self.reconstruction
 
 
 class TrajectoryDecoder(nn.Module):

@@ -99,16 +99,13 @@ class EmbedderTrainer:
     def _train_epoch(self) -> ElboTerms:
         self.model.train()
         weight = reconstruction_weight(self.epoch)
-        kl_weight = min(1.0, self.epoch / self.config.kl_warmup_epochs) if self.config.kl_warmup_epochs else 1.0
-        progress = self.epoch / max(1, self.config.epochs - 1)
-        for group in self.optimizer.param_groups:
-            group["lr"] = self.config.lr * (1.0 - (1.0 - self.config.lr_final_fraction) * progress)
+
         order = torch.randperm(self.data.shape[0], generator=self.generator, device=self.data.device)
         for batch in range(self.batches_per_epoch):
             actions = order[batch * self.config.batch_actions : (batch + 1) * self.config.batch_actions]
             terms = self.model.elbo_terms(self._batch(actions), dataset_size=self.data.shape[1])
             self.optimizer.zero_grad(set_to_none=True)
-            terms.loss(weight, kl_weight).backward()
+            terms.loss(weight).backward()
             nn.utils.clip_grad_value_(self.model.parameters(), self.config.grad_clamp)
             self.optimizer.step()
             if self.average is not None:
