@@ -99,7 +99,6 @@ class EmbedderTrainer:
     def _train_epoch(self) -> ElboTerms:
         self.model.train()
         weight = reconstruction_weight(self.epoch)
-
         order = torch.randperm(self.data.shape[0], generator=self.generator, device=self.data.device)
         for batch in range(self.batches_per_epoch):
             actions = order[batch * self.config.batch_actions : (batch + 1) * self.config.batch_actions]
