@@ -38,12 +38,32 @@ def _parser() -> argparse.ArgumentParser:
     embed.set_defaults(command=_embed)
 
     evaluate = commands.add_parser("eval", help="evaluate a run's trained policy again, on any split")
-    evaluate.add_argument("--run", required=True, type=Path, metavar="DIR", help="a run directory with a trained policy")
+    source = evaluate.add_mutually_exclusive_group(required=True)
+    source.add_argument("--run", type=Path, metavar="DIR", help="a run directory with a trained policy")
+    source.add_argument("--from-mcap", type=Path, nargs="+", metavar="FILE",
+                        help="a recording of the run (.mcap files, or its record/ directory): its config, embeddings and weights")
     evaluate.add_argument("--split", default="test", choices=("train", "val", "test"))
     evaluate.add_argument("--episodes", type=int, default=None, help="episodes to run (default: the run's final evaluation count)")
     evaluate.add_argument("--weights", default="best", choices=("best", "latest"),
-                          help="the best validated version (default) or the learner's latest checkpoint")
+                          help="with --run: the best validated version (default) or the learner's latest checkpoint")
+    evaluate.add_argument("--version", type=int, default=None, metavar="N",
+                          help="with --from-mcap: the recorded weights version to evaluate (default: the last recorded)")
     evaluate.set_defaults(command=_eval)
+
+    replay = commands.add_parser("replay", help="turn a recorded run (MCAP) into a rerun recording, as the live viewer does")
+    replay.add_argument("files", type=Path, nargs="+", metavar="FILE", help=".mcap files of one run, or its record/ directory")
+    replay.add_argument("--rrd", type=Path, default=None, metavar="OUT",
+                        help="the .rrd to write (default: beside the recording, named after it)")
+    replay.add_argument("--rerun-url", default=None, metavar="URL",
+                        help="also stream to this running rerun viewer, such as rerun+http://127.0.0.1:9876/proxy")
+    replay.add_argument("--quiet", action="store_true", help="no progress bar")
+    replay.set_defaults(command=_replay)
+
+    salvage = commands.add_parser("salvage", help="recover an MCAP file the recorder could not finish (it was killed)")
+    salvage.add_argument("file", type=Path, metavar="FILE", help="an unfinished .mcap (or .mcap.partial) file")
+    salvage.add_argument("--out", type=Path, default=None, metavar="OUT",
+                         help="where to write the recovered file (default: FILE without .partial, or FILE.salvaged.mcap)")
+    salvage.set_defaults(command=_salvage)
     return parser
 
 
@@ -84,20 +104,70 @@ def _embed(args: argparse.Namespace) -> int:
 
 
 def _eval(args: argparse.Namespace) -> int:
-    from actgen.config import load_saved_config
-    from actgen.embedding.table import EmbeddingTable
     from actgen.policy.evaluate import SplitEvaluator
-    from actgen.runs import CONFIG_FILE, load_policy_weights
 
-    config = load_saved_config(args.run / CONFIG_FILE)
-    table = EmbeddingTable.load(args.run / "embeddings.npz")
-    version, tensors = load_policy_weights(args.run, args.weights)
+    if args.from_mcap:
+        config, table, version, tensors = _recorded_policy(args)
+        which = "recorded weights"
+    else:
+        config, table, version, tensors = _run_policy(args)
+        which = f"{args.weights} weights"
     episodes = args.episodes or config.evaluator.final_episodes
     if episodes < 1:
         raise UserError("--episodes must be at least 1")
     result = SplitEvaluator(config, table)(tensors, args.split, episodes)
-    print(f"{config.env} {args.split} ({args.weights} weights, version {version}): {result.score:.4f} ± {result.ci95:.4f} "
+    print(f"{config.env} {args.split} ({which}, version {version}): {result.score:.4f} ± {result.ci95:.4f} "
           f"over {result.episodes} episodes (mean return {result.episode_return:.4f})")
+    return 0
+
+
+def _run_policy(args: argparse.Namespace):
+    from actgen.config import load_saved_config
+    from actgen.embedding.table import EmbeddingTable
+    from actgen.runs import CONFIG_FILE, load_policy_weights
+
+    if args.version is not None:
+        raise UserError("--version goes with --from-mcap; with --run, choose --weights best or latest")
+    config = load_saved_config(args.run / CONFIG_FILE)
+    table = EmbeddingTable.load(args.run / "embeddings.npz")
+    version, tensors = load_policy_weights(args.run, args.weights)
+    return config, table, version, tensors
+
+
+def _recorded_policy(args: argparse.Namespace):
+    from actgen.record.reader import recording_files
+    from actgen.record.replay import recorded_policy
+
+    policy = recorded_policy(recording_files(args.from_mcap), args.version)
+    return policy.config, policy.table, policy.version, policy.tensors
+
+
+def _replay(args: argparse.Namespace) -> int:
+    from actgen.record.reader import recording_files
+    from actgen.record.replay import replay
+
+    files = recording_files(args.files)
+    rrd = args.rrd or _default_rrd(args.files[0])
+    report = replay(files, rrd, args.rerun_url, progress=not args.quiet)
+    shown = ", ".join(f"{count} {kind}" for kind, count in sorted(report.received.items()))
+    print(f"replayed {len(files)} file(s) into {report.rrd}: {shown or 'nothing to show'}")
+    if report.rejected:
+        print(f"skipped invalid messages: {', '.join(f'{count} {reason}' for reason, count in sorted(report.rejected.items()))}")
+    return 0
+
+
+def _default_rrd(recording: Path) -> Path:
+    """`X.rrd` beside `X.mcap`; `<run>/replay.rrd` for a run's record directory."""
+    if recording.is_dir():
+        return recording.parent / "replay.rrd"
+    return recording.with_suffix(".rrd")
+
+
+def _salvage(args: argparse.Namespace) -> int:
+    from actgen.record.reader import salvage
+
+    report = salvage(args.file, args.out)
+    print(f"recovered {report.messages} messages on {report.channels} channels into {report.output} (reading stopped at {report.stopped_by})")
     return 0
 
 

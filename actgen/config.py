@@ -14,7 +14,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import ValidationError
+from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt, ValidationError
 
 from actgen.envs.create.config import CreateConfig
 from actgen.envs.gridworld.config import GridworldConfig
@@ -141,6 +141,30 @@ class BusConfig(Section):
     """A zenoh json5 config file (multi-host profiles in deploy/zenoh/); replaces the fields above."""
 
 
+class RecordConfig(Section):
+    """The recorder (every message of the run to MCAP) and the viewer (a live rerun recording)."""
+
+    segment_mb: PositiveFloat = 256.0
+    """An MCAP file is finished and the next one started once it holds this much."""
+    chunk_kb: PositiveInt = 1024
+    """Messages are compressed in chunks of this size; a crash loses at most the open chunk."""
+    flush_seconds: PositiveFloat = 10.0
+    """The open chunk is written at least this often, so a crash also loses at most this much time."""
+    compression: Literal["zstd", "lz4", "none"] = "zstd"
+    queue: PositiveInt = 4096
+    """Messages the recorder's and the viewer's subscribers hold before the bus waits for them."""
+    linger_seconds: NonNegativeFloat = 10.0
+    """After a stop on the bus, how long the recorder and the viewer wait for the other services
+    to leave (so that they still get their last messages)."""
+    rerun_url: str | None = None
+    """A running rerun viewer to stream to, such as rerun+http://127.0.0.1:9876/proxy."""
+    spawn_viewer: bool = True
+    """Start a rerun viewer (on 127.0.0.1) when there is a display and no rerun_url."""
+    viewer_port: int = Field(9876, ge=1, le=65535)
+    frames_per_second: NonNegativeFloat = 4.0
+    """At most this many frames of each actor go into the rerun recording (all are in the MCAP)."""
+
+
 class RunConfig(Section):
     env: Literal["gridworld", "recommender", "create", "stacking"]
     preset: str
@@ -160,6 +184,7 @@ class RunConfig(Section):
     learner: LearnerConfig = LearnerConfig()
     evaluator: EvaluatorConfig = EvaluatorConfig()
     bus: BusConfig = BusConfig()
+    record: RecordConfig = RecordConfig()
 
     def env_section(self) -> Section:
         return getattr(self, self.env)

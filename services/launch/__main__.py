@@ -1,4 +1,5 @@
-"""`deploy/local.sh [--env gridworld] [--preset local] [--actors 2] [--run DIR] [--sync] [--in-process]`."""
+"""`deploy/local.sh [--env gridworld] [--preset local] [--actors 2] [--run DIR] [--sync] [--in-process]
+[--no-record] [--no-view] [--rerun-url URL]`."""
 
 from __future__ import annotations
 
@@ -8,6 +9,8 @@ from pathlib import Path
 
 from actgen.config import load_config
 from actgen.errors import UserError
+from actgen.record.output import VIEW_FILE
+from actgen.record.writer import RECORD_DIR
 from actgen.runs import prepare_run_dir
 from services.launch.launcher import Launcher, results_table
 
@@ -21,6 +24,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=None)
     parser.add_argument("--sync", action="store_true", help="no policy lag: the learner waits for every actor")
     parser.add_argument("--in-process", action="store_true", help="every service as a thread of this process (implies --sync)")
+    parser.add_argument("--no-record", action="store_true", help="no MCAP recording of the run (runs/<run>/record/)")
+    parser.add_argument("--no-view", action="store_true", help="no rerun view of the run (live, and runs/<run>/view.rrd)")
+    parser.add_argument("--rerun-url", default=None, metavar="URL", help="stream the view to this running rerun viewer, "
+                        "such as rerun+http://127.0.0.1:9876/proxy (default: start one where there is a display)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
@@ -31,11 +38,13 @@ def main(argv: list[str] | None = None) -> int:
                 raise UserError("--actors must be at least 1")
             run.actor.actors = args.actors
         run.learner.sync = run.learner.sync or args.sync or args.in_process
+        if args.rerun_url:
+            run.record.rerun_url = args.rerun_url
         run_dir = args.run or Path("runs") / f"{run.env}-{run.preset}-s{run.seed}"
         prepare_run_dir(run_dir, run)
         print(f"actgen: {run.env} / {run.preset} / seed {run.seed}, {run.actor.actors} actors, "
               f"{'in-process' if args.in_process else 'sync' if run.learner.sync else 'distributed'}; run directory {run_dir}", flush=True)
-        results = Launcher(run, run_dir, in_process=args.in_process, quiet=args.quiet).start()
+        results = Launcher(run, run_dir, in_process=args.in_process, quiet=args.quiet, record=not args.no_record, view=not args.no_view).start()
     except UserError as error:
         print(f"actgen: error: {error}", file=sys.stderr)
         return 2
@@ -43,6 +52,10 @@ def main(argv: list[str] | None = None) -> int:
         print("actgen: interrupted; every service was stopped (run the same command again to resume)", file=sys.stderr)
         return 130
     print(results_table(results))
+    if not args.no_record:
+        print(f"recorded in {run_dir / RECORD_DIR}; replay it with: actgen replay {run_dir / RECORD_DIR}")
+    if not args.no_view:
+        print(f"rerun view in {run_dir / VIEW_FILE}; open it with: rerun {run_dir / VIEW_FILE}")
     return 0
 
 

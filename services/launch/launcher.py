@@ -3,6 +3,9 @@
 Modes: distributed (each service its own process), sync (the same, with no policy lag), and
 in-process (every service a thread on one zenoh session: the same classes, the same bus path).
 The launcher holds the zenoh router the services connect to, so it is also the run's rendezvous.
+The observers (recorder and viewer, unless turned off) start first and stop last: the others
+start once the observers are subscribed, and the observers stop after the others have gone, so
+the recording holds the whole run.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -30,12 +34,17 @@ from services.actor.service import ActorService
 from services.embedder.service import EmbedderService
 from services.evaluator.service import RESULTS_FILE, EvaluatorService
 from services.learner.service import LearnerService
+from services.recorder.service import RecorderService
+from services.viewer.service import ViewerService
 
 STOP_GRACE_SECONDS = 15.0
 """How long services get to exit after a stop before they are terminated."""
 POLL_SECONDS = 0.2
+READY_SECONDS = 120.0
+"""How long the recorder and the viewer get to start and subscribe (the run waits for them)."""
 
-SERVICE_CLASSES = {"embedder": EmbedderService, "learner": LearnerService, "actor": ActorService, "evaluator": EvaluatorService}
+SERVICE_CLASSES = {"embedder": EmbedderService, "learner": LearnerService, "actor": ActorService, "evaluator": EvaluatorService,
+                   "recorder": RecorderService, "viewer": ViewerService}
 
 
 @dataclass
@@ -70,12 +79,18 @@ def service_plan(run: RunConfig) -> list[tuple[str, str]]:
     return [("embedder", "0"), ("learner", "0"), *actors, ("evaluator", "0")]
 
 
+def observer_plan(record: bool, view: bool) -> list[tuple[str, str]]:
+    """(service, instance) of the recorder and the viewer, where they are on."""
+    return [(name, "0") for name, on in (("recorder", record), ("viewer", view)) if on]
+
+
 class Launcher:
-    def __init__(self, run: RunConfig, run_dir: Path, in_process: bool = False, quiet: bool = False):
+    def __init__(self, run: RunConfig, run_dir: Path, in_process: bool = False, quiet: bool = False, record: bool = True, view: bool = True):
         self.run = run
         self.run_dir = run_dir
         self.in_process = in_process
         self.quiet = quiet
+        self.observers = observer_plan(record, view)
         self.run_id = run_id_of(run_dir)
         self.endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
         self.progress = Progress()
@@ -89,6 +104,8 @@ class Launcher:
             node = Node(session, self.run_id, "launcher", "0")
             try:
                 self._follow_progress(node)
+                self._ready = {name: node.inbox(node.keys.metrics(name, "*"), schemas.METRICS, capacity=4, latest_only=True)
+                               for name, _ in self.observers}
                 if self.in_process:
                     self._run_threads(session, results)
                 else:
@@ -100,17 +117,37 @@ class Launcher:
     def _run_processes(self, node: Node, results: Path) -> None:
         logs = self.run_dir / "logs"
         logs.mkdir(exist_ok=True)
-        services = [self._spawn(name, instance, logs) for name, instance in service_plan(self.run)]
+        observers = [self._spawn(name, instance, logs) for name, instance in self.observers]
+        services: list[ServiceProcess] = []
         try:
+            self._wait_ready(lambda: self._check_processes(observers))
+            services = [self._spawn(name, instance, logs) for name, instance in service_plan(self.run)]
             while not results.exists():
                 self._report()
-                for service in services:
-                    code = service.process.poll()
-                    if code is not None and code != 0:
-                        raise UserError(f"{service.label} exited with status {code}; see {service.log}")
+                self._check_processes(observers + services)
                 time.sleep(POLL_SECONDS)
         finally:
-            self._stop(node, services)
+            self._stop(node, services, observers)
+
+    @staticmethod
+    def _check_processes(services: list[ServiceProcess]) -> None:
+        for service in services:
+            code = service.process.poll()
+            if code is not None and code != 0:
+                raise UserError(f"{service.label} exited with status {code}; see {service.log}")
+
+    def _wait_ready(self, check: Callable[[], None]) -> None:
+        """Wait for the first metrics of every observer, which each publishes once subscribed."""
+        waiting = {name for name, _ in self.observers}
+        deadline = time.monotonic() + READY_SECONDS
+        while True:
+            waiting = {name for name in waiting if not self._ready[name].drain()}
+            check()
+            if not waiting:
+                return
+            if time.monotonic() > deadline:
+                raise UserError(f"{', '.join(sorted(waiting))} did not start within {READY_SECONDS:.0f} s; see {self.run_dir / 'logs'}")
+            time.sleep(POLL_SECONDS)
 
     def _spawn(self, name: str, instance: str, logs: Path) -> ServiceProcess:
         log = logs / f"{name if name != 'actor' else instance}.log"
@@ -119,9 +156,15 @@ class Launcher:
             process = subprocess.Popen(command, stdout=stream, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=os.environ | {"PYTHONUNBUFFERED": "1"})
         return ServiceProcess(name, instance, process, log)
 
-    def _stop(self, node: Node, services: list[ServiceProcess]) -> None:
+    def _stop(self, node: Node, services: list[ServiceProcess], observers: list[ServiceProcess]) -> None:
+        """Stop the services, then the observers (which leave once the services have gone)."""
         node.publisher(node.keys.control).put(encode(schemas.CONTROL, {"command": "stop", "reason": "run finished"}))
-        deadline = time.monotonic() + STOP_GRACE_SECONDS
+        self._end(services, STOP_GRACE_SECONDS)
+        self._end(observers, self.run.record.linger_seconds + STOP_GRACE_SECONDS)
+
+    @staticmethod
+    def _end(services: list[ServiceProcess], grace: float) -> None:
+        deadline = time.monotonic() + grace
         for service in services:
             try:
                 service.process.wait(timeout=max(0.1, deadline - time.monotonic()))
@@ -136,25 +179,41 @@ class Launcher:
 
     def _run_threads(self, session, results: Path) -> None:
         torch.set_num_threads(self.run.learner.torch_threads)
-        nodes, threads, errors = [], [], []
-        for name, instance in service_plan(self.run):
-            node = Node(session, self.run_id, name, instance)
-            service = SERVICE_CLASSES[name](node, self.run, self.run_dir, instance)
-            thread = threading.Thread(target=self._guarded, args=(service, errors), name=f"{name}-{instance}", daemon=True)
-            nodes.append(node)
-            threads.append(thread)
-            thread.start()
+        errors: list[BaseException] = []
+        observers = self._start_threads(session, self.observers, errors)
+        services: list[tuple[Node, threading.Thread]] = []
         try:
+            self._wait_ready(lambda: self._check_threads(errors))
+            services = self._start_threads(session, service_plan(self.run), errors)
             while not results.exists() and not errors:
                 self._report()
                 time.sleep(POLL_SECONDS)
         finally:
-            for node in nodes:
-                node.request_stop()
-            for thread in threads:
-                thread.join(STOP_GRACE_SECONDS)
-            for node in nodes:
-                node.close()
+            self._end_threads(services)
+            self._end_threads(observers)
+        self._check_threads(errors)
+
+    def _start_threads(self, session, plan: list[tuple[str, str]], errors: list[BaseException]) -> list[tuple[Node, threading.Thread]]:
+        started = []
+        for name, instance in plan:
+            node = Node(session, self.run_id, name, instance)
+            service = SERVICE_CLASSES[name](node, self.run, self.run_dir, instance)
+            thread = threading.Thread(target=self._guarded, args=(service, errors), name=f"{name}-{instance}", daemon=True)
+            thread.start()
+            started.append((node, thread))
+        return started
+
+    @staticmethod
+    def _end_threads(started: list[tuple[Node, threading.Thread]]) -> None:
+        for node, _ in started:
+            node.request_stop()
+        for _, thread in started:
+            thread.join(STOP_GRACE_SECONDS)
+        for node, _ in started:
+            node.close()
+
+    @staticmethod
+    def _check_threads(errors: list[BaseException]) -> None:
         if errors:
             raise errors[0]
 

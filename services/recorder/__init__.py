@@ -1,0 +1,1 @@
+"""The recorder: every message of a run, written to MCAP (`actgen.record.writer`)."""

@@ -1,0 +1,75 @@
+"""Subscribes to everything of the run and hands each message to the MCAP writer.
+
+The hot path stays cheap: payload bytes go from the channel to the writer (which validates them
+and stores msgpack messages as they are, JSON only for the small ones); no callbacks.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+
+import zenoh
+
+from actgen.bus.codec import Rejected
+from actgen.bus.node import Node
+from actgen.config import RunConfig, load_saved_config
+from actgen.record.writer import PARTIAL_SUFFIX, RECORD_DIR, RunRecorder
+from actgen.runs import CONFIG_FILE
+from services.recorder.lifetime import BATCH, ObserverLifetime, RunPresence, observe
+
+log = logging.getLogger("actgen.recorder")
+
+def record_dir(run_dir: Path, instance: str) -> Path:
+    """Where a recorder writes: `record/`, or `record/<instance>/` for a second recorder of a run."""
+    return run_dir / RECORD_DIR if instance == "0" else run_dir / RECORD_DIR / instance
+
+
+class RecorderService:
+    def __init__(self, node: Node, run: RunConfig, run_dir: Path, instance: str):
+        self.node = node
+        self.subscriber = node.session.declare_subscriber(node.keys.everything, zenoh.handlers.FifoChannel(run.record.queue))
+        self.presence = RunPresence(node)
+        self.lifetime = ObserverLifetime(node, self.presence, run.record.linger_seconds)
+        # The run's config as saved, not this process's copy (which has its own bus endpoints).
+        saved = load_saved_config(run_dir / CONFIG_FILE)
+        self.recorder = RunRecorder(record_dir(run_dir, instance), node.keys.run_id, saved.to_json(), run.record)
+        for unfinished in sorted(self.recorder.directory.glob("*" + PARTIAL_SUFFIX)):
+            log.warning("%s was left unfinished by an earlier recorder; recover it with `actgen salvage %s`", unfinished, unfinished)
+
+    def run(self) -> None:
+        observe(self)
+
+    def drain(self) -> int:
+        for service, instance, alive in self.presence.poll():
+            self.recorder.record_liveliness(service, instance, alive, time.time_ns())
+        received = 0
+        while received < BATCH and (sample := self.subscriber.try_recv()) is not None:
+            received += 1
+            key = str(sample.key_expr)
+            topic = self.node.keys.topic_of(key)
+            try:
+                body = self.recorder.record(topic, sample.payload.to_bytes(), time.time_ns())
+            except Rejected as rejected:
+                self.node.rejections.add(rejected, key)
+                continue
+            if topic == "control" and body["command"] == "stop":
+                self.lifetime.stop_on_bus()
+        return received
+
+    def tick(self) -> None:
+        self.recorder.tick()
+
+    def publish_metrics(self) -> None:
+        recorder = self.recorder
+        messages = sum(recorder.counts.values())
+        self.node.publish_metrics(messages, {
+            "messages": float(messages),
+            "megabytes": recorder.payload_bytes / 1e6,
+            "files": float(len(recorder.finished) + 1),
+            **{f"recorded/{kind}": float(count) for kind, count in sorted(recorder.counts.items())},
+        })
+
+    def close(self) -> None:
+        self.recorder.close()
