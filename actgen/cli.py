@@ -53,7 +53,7 @@ def _parser() -> argparse.ArgumentParser:
     replay = commands.add_parser("replay", help="turn a recorded run (MCAP) into a rerun recording, as the live viewer does")
     replay.add_argument("files", type=Path, nargs="+", metavar="FILE", help=".mcap files of one run, or its record/ directory")
     replay.add_argument("--rrd", type=Path, default=None, metavar="OUT",
-                        help="the .rrd to write (default: beside the recording, named after it)")
+                        help="the .rrd to write (default: X.rrd beside X.mcap, or replay.rrd beside a record/ directory)")
     replay.add_argument("--rerun-url", default=None, metavar="URL",
                         help="also stream to this running rerun viewer, such as rerun+http://127.0.0.1:9876/proxy")
     replay.add_argument("--quiet", action="store_true", help="no progress bar")

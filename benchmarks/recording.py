@@ -24,7 +24,7 @@ import time
 from pathlib import Path
 
 from actgen.config import load_config
-from actgen.record.reader import message_count, recording_files
+from actgen.record.reader import message_count, read_messages, recording_files
 from actgen.record.writer import RECORD_DIR
 from actgen.runs import prepare_run_dir
 from services.launch.launcher import Launcher
@@ -53,15 +53,23 @@ def one_run(root: Path, steps: int, record: bool, view: bool, index: int) -> dic
         files = recording_files([run_dir / RECORD_DIR])
         figures["mcap_mb"] = sum(path.stat().st_size for path in files) / 1e6
         figures["messages"] = message_count(files)
+        figures["recorder_cpu_s"] = last_metric(files, "metrics/recorder/0", "process_cpu_seconds")
     shutil.rmtree(run_dir)
     return figures
+
+
+def last_metric(files: list[Path], topic: str, name: str) -> float:
+    """The last value of one metric a service published, as recorded."""
+    values = [message.body()["values"][name] for message in read_messages(files) if message.topic == topic]
+    return values[-1]
 
 
 def describe(figures: dict) -> str:
     line = (f"  recorder {'on ' if figures['record'] else 'off'}  learner {figures['steps_per_second']:8,.0f} steps/s   "
             f"{figures['env_steps']:,} env steps in {figures['wall_s']:5.1f} s   load before {figures['load']:.2f}")
     if figures["record"]:
-        line += f"   MCAP {figures['mcap_mb']:.1f} MB, {figures['messages']:,} messages"
+        line += (f"\n    recorded {figures['mcap_mb']:.1f} MB, {figures['messages']:,} messages; the recorder process used "
+                 f"{figures['recorder_cpu_s']:.1f} CPU-s ({figures['recorder_cpu_s'] / figures['wall_s']:.1%} of one core over the run)")
     return line
 
 

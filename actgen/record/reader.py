@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, BinaryIO
 
-from mcap.exceptions import EndOfFile
+from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import make_reader
 from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
@@ -94,15 +94,23 @@ def read_messages(files: Iterable[Path]) -> Iterator[RecordedMessage]:
     a file repeats from the one before it are read once."""
     seen: set[tuple[str, int, int]] = set()
     for path in files:
-        with open(path, "rb") as stream:
+        for channel, message in _messages(path):
+            recorded = _recorded(channel, message)
+            if _is_latched(recorded.topic):
+                key = (recorded.topic, message.log_time, message.sequence)
+                if key in seen:
+                    continue
+                seen.add(key)
+            yield recorded
+
+
+def _messages(path: Path) -> Iterator[tuple[Channel, Message]]:
+    with open(path, "rb") as stream:
+        try:
             for _, channel, message in _reader(path, stream).iter_messages(log_time_order=True):
-                recorded = _recorded(channel, message)
-                if _is_latched(recorded.topic):
-                    key = (recorded.topic, message.log_time, message.sequence)
-                    if key in seen:
-                        continue
-                    seen.add(key)
-                yield recorded
+                yield channel, message
+        except McapError as error:
+            raise UserError(f"cannot read {path}: it is damaged ({type(error).__name__}: {error})") from None
 
 
 def message_count(files: Iterable[Path]) -> int:

@@ -115,14 +115,24 @@ def blueprint(actors: Sequence[str]) -> rrb.Blueprint:
     return rrb.Blueprint(rrb.Tabs(training, episodes, embedding, evaluation), rrb.TimePanel(timeline="wall"), collapse_panels=False)
 
 
+def entity(*parts: str) -> str:
+    """An entity path from parts that may hold any character (names come from messages)."""
+    return rr.new_entity_path(list(parts))
+
+
 def curve_view(name: str, metrics: Iterable[str]) -> rrb.TimeSeriesView:
     return rrb.TimeSeriesView(origin="/curves", contents=[f"+ /curves/{metric}/**" for metric in metrics], name=name)
 
 
 def actor_view(actor: str) -> rrb.Vertical:
+    """An actor's latest frame, the set it chose from in the embedding space, and its choices."""
     return rrb.Vertical(
-        rrb.Spatial2DView(origin=f"/frames/{actor}", name=actor),
-        rrb.TextLogView(origin=f"/frames/{actor}/action", name=f"{actor}: choices"),
+        rrb.Horizontal(
+            rrb.Spatial2DView(origin=entity("frames", actor), contents=[f"+ {entity('frames', actor, 'image')}"], name=actor),
+            rrb.Spatial2DView(origin="/embedding", contents=["+ /embedding/by_split", f"+ {entity('embedding', 'choices', actor)}"],
+                              name=f"{actor}: available set and choice"),
+        ),
+        rrb.TextLogView(origin=entity("frames", actor, "action"), name=f"{actor}: choices"),
         row_shares=[3, 1],
     )
 
@@ -176,7 +186,7 @@ class RunView:
         elif service == "actor":
             self._version(values.get("version"))
         for name, value in values.items():
-            path = rr.new_entity_path(["curves", *name.split("/"), service, instance])
+            path = entity("curves", *name.split("/"), service, instance)
             if path not in self.named_series:
                 self.stream.log(path, rr.SeriesLines(names=f"{service}/{instance}"), static=True)
                 self.named_series.add(path)
@@ -186,7 +196,7 @@ class RunView:
         self._version(body["version"])
         actor = body["actor"]
         for measure, value in (("return", body["episode_return"]), ("score", body["score"]), ("length", body["length"])):
-            self.stream.log(f"/episodes/{measure}/{actor}", rr.Scalars(float(value)))
+            self.stream.log(entity("episodes", measure, actor), rr.Scalars(float(value)))
 
     def _frame(self, topic: str, body: dict[str, Any], log_time_ns: int) -> None:
         actor = body["actor"]
@@ -202,9 +212,9 @@ class RunView:
         self.stream.set_time("step", sequence=body["step"])
         action_set, choice = body["action_set"], body["choice"]
         chosen = int(action_set[choice]) if choice < len(action_set) else None
-        self.stream.log(f"/frames/{actor}/image", rr.Image(body["image"]))
+        self.stream.log(entity("frames", actor, "image"), rr.Image(body["image"]))
         described = f"action {chosen} (#{choice} of {len(action_set)})" if chosen is not None else f"#{choice}, outside the set of {len(action_set)}"
-        self.stream.log(f"/frames/{actor}/action", rr.TextLog(
+        self.stream.log(entity("frames", actor, "action"), rr.TextLog(
             f"version {body['version']}, step {body['step']}: {described}; available {action_set.tolist()}", level=rr.TextLogLevel.INFO))
         if self.projection is not None:
             self._log_choice(actor, action_set, choice)
@@ -217,7 +227,7 @@ class RunView:
             colours[choice] = CHOSEN_COLOUR
             radii[choice] = CHOSEN_RADIUS
         labels = [str(int(action)) for action in action_set]
-        self.stream.log(f"/embedding/choices/{actor}", rr.Points2D(positions, colors=colours, radii=radii, labels=labels, show_labels=False))
+        self.stream.log(entity("embedding", "choices", actor), rr.Points2D(positions, colors=colours, radii=radii, labels=labels, show_labels=False))
 
     def _embeddings(self, topic: str, body: dict[str, Any], log_time_ns: int) -> None:
         vectors, split, cluster = body["vectors"], body["split"], body["cluster"]

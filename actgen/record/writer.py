@@ -25,7 +25,7 @@ from typing import Any
 
 from mcap.writer import CompressionType, Writer
 
-from actgen.bus.codec import Schema, decode, encode
+from actgen.bus.codec import decode, encode
 from actgen.config import RecordConfig
 from actgen.fileio import ensure_writable_dir
 from actgen.record.channels import ALIVE, JSON, Channel, channel_of
@@ -100,7 +100,9 @@ class WriteThrough:
 
 
 @dataclass
-class LatchedMessage:
+class StoredMessage:
+    """A message as written: kept for the latched topics, to open every next file with."""
+
     log_time: int
     sequence: int
     data: bytes
@@ -139,7 +141,7 @@ class RunRecorder:
         """Messages recorded, by kind of topic."""
         self.payload_bytes = 0
         self._sequences: dict[str, int] = {}
-        self._latched: dict[str, LatchedMessage] = {}
+        self._latched: dict[str, StoredMessage] = {}
         self._index = next_index(self.directory, run_id)
         self._segment = self._open()
         self._flushed_at = clock()
@@ -178,16 +180,16 @@ class RunRecorder:
     def _write(self, topic: str, channel: Channel, data: bytes, log_time: int) -> None:
         sequence = self._sequences.get(topic, 0)
         self._sequences[topic] = sequence + 1
-        self._add(self._segment, topic, channel, LatchedMessage(log_time, sequence, data))
+        self._add(self._segment, topic, channel, StoredMessage(log_time, sequence, data))
         if channel.latched:
-            self._latched[topic] = LatchedMessage(log_time, sequence, data)
+            self._latched[topic] = StoredMessage(log_time, sequence, data)
         self.counts[channel.kind] += 1
         self.payload_bytes += len(data)
         if self._segment.size() >= self.settings.segment_mb * 1024 * 1024:
             self._finish(self._segment)
             self._segment = self._open()
 
-    def _add(self, segment: Segment, topic: str, channel: Channel, message: LatchedMessage) -> None:
+    def _add(self, segment: Segment, topic: str, channel: Channel, message: StoredMessage) -> None:
         channel_id = segment.channel_ids.get(topic)
         if channel_id is None:
             channel_id = segment.writer.register_channel(topic, channel.encoding, self._schema_id(segment, channel),
@@ -196,7 +198,7 @@ class RunRecorder:
         segment.writer.add_message(channel_id, message.log_time, message.data, message.log_time, message.sequence)
 
     def _schema_id(self, segment: Segment, channel: Channel) -> int:
-        schema: Schema = channel.schema
+        schema = channel.schema
         if schema.name not in segment.schema_ids:
             description = json_schema(schema) if channel.encoding == JSON else wire_schema(schema)
             segment.schema_ids[schema.name] = segment.writer.register_schema(schema.name, "jsonschema", json.dumps(description).encode())

@@ -37,7 +37,10 @@ class RunPresence:
         while (sample := self.subscriber.try_recv()) is not None:
             service, instance = str(sample.key_expr).split("/")[-2:]
             alive = sample.kind == zenoh.SampleKind.PUT
-            (self.alive.add if alive else self.alive.discard)((service, instance))
+            if alive:
+                self.alive.add((service, instance))
+            else:
+                self.alive.discard((service, instance))
             changes.append((service, instance, alive))
         return changes
 
@@ -47,6 +50,8 @@ class RunPresence:
 
 
 class ObserverLifetime:
+    """Decides when an observer is done (see the module's docstring)."""
+
     def __init__(self, node: Node, presence: RunPresence, linger_seconds: float, clock: Callable[[], float] = time.monotonic):
         self.node = node
         self.presence = presence

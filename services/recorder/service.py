@@ -68,6 +68,7 @@ class RecorderService:
             "messages": float(messages),
             "megabytes": recorder.payload_bytes / 1e6,
             "files": float(len(recorder.finished) + 1),
+            "process_cpu_seconds": time.process_time(),
             **{f"recorded/{kind}": float(count) for kind, count in sorted(recorder.counts.items())},
         })
 

@@ -59,8 +59,9 @@ class ViewerService:
 
     def publish_metrics(self) -> None:
         received = self.view.received
-        self.node.publish_metrics(sum(received.values()), {**{f"received/{kind}": float(received[kind]) for kind in SHOWN},
-                                                           "frames_shown": float(sum(self.view.frames_shown.values()))})
+        values = {f"received/{kind}": float(received[kind]) for kind in SHOWN}
+        values.update(frames_shown=float(sum(self.view.frames_shown.values())), process_cpu_seconds=time.process_time())
+        self.node.publish_metrics(sum(received.values()), values)
 
     def close(self) -> None:
         self.output.close()
