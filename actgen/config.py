@@ -161,6 +161,7 @@ class RecordConfig(Section):
     spawn_viewer: bool = True
     """Start a rerun viewer (on 127.0.0.1) when there is a display and no rerun_url."""
     viewer_port: int = Field(9876, ge=1, le=65535)
+    """Where the viewer started by spawn_viewer listens (on 127.0.0.1)."""
     frames_per_second: NonNegativeFloat = 4.0
     """At most this many frames of each actor go into the rerun recording (all are in the MCAP)."""
 

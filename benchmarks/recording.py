@@ -54,6 +54,8 @@ def one_run(root: Path, steps: int, record: bool, view: bool, index: int) -> dic
         figures["mcap_mb"] = sum(path.stat().st_size for path in files) / 1e6
         figures["messages"] = message_count(files)
         figures["recorder_cpu_s"] = last_metric(files, "metrics/recorder/0", "process_cpu_seconds")
+        if view:
+            figures["viewer_cpu_s"] = last_metric(files, "metrics/viewer/0", "process_cpu_seconds")
     shutil.rmtree(run_dir)
     return figures
 
@@ -70,6 +72,8 @@ def describe(figures: dict) -> str:
     if figures["record"]:
         line += (f"\n    recorded {figures['mcap_mb']:.1f} MB, {figures['messages']:,} messages; the recorder process used "
                  f"{figures['recorder_cpu_s']:.1f} CPU-s ({figures['recorder_cpu_s'] / figures['wall_s']:.1%} of one core over the run)")
+    if "viewer_cpu_s" in figures:
+        line += f"; the viewer {figures['viewer_cpu_s']:.1f} CPU-s ({figures['viewer_cpu_s'] / figures['wall_s']:.1%})"
     return line
 
 

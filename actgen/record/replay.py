@@ -43,6 +43,7 @@ def replay(files: list[Path], rrd: str | Path, url: str | None = None, progress:
                 rejected[error.reason] += 1
                 continue
             view.add(message.topic, body, message.log_time)
+        view.flush()
     finally:
         output.close()
     return ReplayReport(Path(rrd), view.received, rejected)

@@ -1,8 +1,8 @@
 """The rerun view of a run: what the viewer service (live) and `actgen replay` (from MCAP) log.
 
 `RunView.add` takes one decoded message and logs it; both paths feed it the same bodies with the
-time the recorder or the viewer received them, so a replay gives the recording the live viewer
-gave. Entity paths:
+time the viewer or the recorder received them, so a replay shows what the live viewer showed (at
+times that differ by what the two took to receive a message). Entity paths:
 
     /curves/<metric>/<service>/<instance>   every metric of every service (Scalars)
     /episodes/{return,score,length}/<actor> every finished episode
@@ -13,8 +13,8 @@ gave. Entity paths:
     /embedding/info                         method, model, split sizes, variance explained
     /eval/<split>/{score,ci95}              every evaluation; /eval/final and /eval/summary
 
-Timelines: `wall` (when the message was received) and `version` (the weights version a message
-belongs to, where it has one).
+Timelines: `wall` (when the message was received), `version` (the weights version a message
+belongs to, where it has one) and, on frames, `step` (the actor's step count).
 """
 
 from __future__ import annotations
@@ -41,6 +41,10 @@ POINT_RADIUS = -2.0
 CHOICE_RADIUS = -4.0
 CHOSEN_RADIUS = -8.0
 NANOSECONDS = 1_000_000_000
+EPISODE_BATCH = 4096
+"""Episodes of one actor held before they are logged together (one `send_columns` per measure:
+logging each alone costs about ten times as much, and episodes are most of a run's messages)."""
+EPISODE_MEASURES = ("return", "score", "length")
 SHOWN = ("metrics", "episodes", "frames", "embeddings", "eval")
 """The kinds of topic the view shows (see `actgen.record.channels`)."""
 
@@ -97,7 +101,7 @@ def blueprint(actors: Sequence[str]) -> rrb.Blueprint:
     training = rrb.Grid(*(curve_view(name, metrics) for name, metrics in CURVE_VIEWS), name="Training")
     episodes = rrb.Vertical(
         rrb.Horizontal(*(actor_view(actor) for actor in actors), name="Frames") if actors else rrb.TextLogView(origin="/frames", name="Frames"),
-        rrb.Horizontal(*(rrb.TimeSeriesView(origin=f"/episodes/{measure}", name=f"Episode {measure}") for measure in ("return", "score", "length"))),
+        rrb.Horizontal(*(rrb.TimeSeriesView(origin=f"/episodes/{measure}", name=f"Episode {measure}") for measure in EPISODE_MEASURES)),
         row_shares=[3, 1], name="Episodes",
     )
     embedding = rrb.Horizontal(
@@ -112,7 +116,7 @@ def blueprint(actors: Sequence[str]) -> rrb.Blueprint:
         rrb.TextDocumentView(origin="/eval/summary", name="Results"),
         name="Evaluation",
     )
-    return rrb.Blueprint(rrb.Tabs(training, episodes, embedding, evaluation), rrb.TimePanel(timeline="wall"), collapse_panels=False)
+    return rrb.Blueprint(rrb.Tabs(training, episodes, embedding, evaluation), rrb.TimePanel(timeline="wall"))
 
 
 def entity(*parts: str) -> str:
@@ -153,6 +157,7 @@ class RunView:
         self.frames_shown: Counter[str] = Counter()
         """Frames logged, by actor (at most `frames_per_second` of each)."""
         self._last_frame_ns: dict[str, int] = {}
+        self._pending_episodes: dict[str, list[tuple]] = {}
         stream.set_log_time_enabled(False)  # the times that matter come with the messages
         stream.set_log_tick_enabled(False)
         stream.log("/embedding/by_split", rr.AnnotationContext(SPLIT_CLASSES), static=True)
@@ -165,26 +170,33 @@ class RunView:
 
     def add(self, topic: str, body: dict[str, Any], log_time_ns: int) -> None:
         """Log one message (decoded and validated) received at `log_time_ns` (ns since the epoch);
-        messages the view does not show (rollouts, weights, control, liveliness) are ignored."""
-        handler = self._handlers.get(topic.split("/", 1)[0])
-        if handler is None:
-            return
+        messages the view does not show (rollouts, weights, control, liveliness) are ignored.
+        Episodes are logged in batches: call `flush` now and then, and at the end."""
+        kind = topic.split("/", 1)[0]
+        handler = self._handlers.get(kind)
+        if handler is not None:
+            handler(body, log_time_ns)
+            self.received[kind] += 1
+
+    def flush(self) -> None:
+        """Log the episodes received since the last flush."""
+        for actor, rows in self._pending_episodes.items():
+            if rows:
+                self._log_episodes(actor, rows)
+        self._pending_episodes.clear()
+
+    def _at(self, log_time_ns: int, version: int | float | None = None) -> None:
+        """Log what follows at this time (and weights version, if it has one)."""
         self.stream.reset_time()
         self.stream.set_time("wall", timestamp=np.datetime64(log_time_ns, "ns"))
-        handler(topic, body, log_time_ns)
-        self.received[topic.split("/", 1)[0]] += 1
-
-    def _version(self, version: int | float | None) -> None:
         if version is not None and version >= 0:
             self.stream.set_time("version", sequence=int(version))
 
-    def _metrics(self, topic: str, body: dict[str, Any], log_time_ns: int) -> None:
+    def _metrics(self, body: dict[str, Any], log_time_ns: int) -> None:
         service, instance = body["service"], body["instance"]
         values = body["values"]
-        if service in ("learner", "evaluator"):
-            self._version(body["step"])
-        elif service == "actor":
-            self._version(values.get("version"))
+        versioned = {"learner": body["step"], "evaluator": body["step"], "actor": values.get("version")}
+        self._at(log_time_ns, versioned.get(service))
         for name, value in values.items():
             path = entity("curves", *name.split("/"), service, instance)
             if path not in self.named_series:
@@ -192,13 +204,20 @@ class RunView:
                 self.named_series.add(path)
             self.stream.log(path, rr.Scalars(value))
 
-    def _episode(self, topic: str, body: dict[str, Any], log_time_ns: int) -> None:
-        self._version(body["version"])
-        actor = body["actor"]
-        for measure, value in (("return", body["episode_return"]), ("score", body["score"]), ("length", body["length"])):
-            self.stream.log(entity("episodes", measure, actor), rr.Scalars(float(value)))
+    def _episode(self, body: dict[str, Any], log_time_ns: int) -> None:
+        rows = self._pending_episodes.setdefault(body["actor"], [])
+        rows.append((log_time_ns, body["version"], body["episode_return"], body["score"], body["length"]))
+        if len(rows) >= EPISODE_BATCH:
+            self._log_episodes(body["actor"], rows)
+            rows.clear()
 
-    def _frame(self, topic: str, body: dict[str, Any], log_time_ns: int) -> None:
+    def _log_episodes(self, actor: str, rows: list[tuple]) -> None:
+        times, versions, *measures = (np.array(column) for column in zip(*rows))
+        indexes = [rr.TimeColumn("wall", timestamp=times.astype("datetime64[ns]")), rr.TimeColumn("version", sequence=versions)]
+        for measure, values in zip(EPISODE_MEASURES, measures):
+            self.stream.send_columns(entity("episodes", measure, actor), indexes=indexes, columns=rr.Scalars.columns(scalars=values))
+
+    def _frame(self, body: dict[str, Any], log_time_ns: int) -> None:
         actor = body["actor"]
         last = self._last_frame_ns.get(actor)
         if self.frame_interval_ns is None or (last is not None and log_time_ns - last < self.frame_interval_ns):
@@ -208,7 +227,7 @@ class RunView:
         if actor not in self.actors:
             self.actors.append(actor)
             self.stream.send_blueprint(blueprint(self.actors))
-        self._version(body["version"])
+        self._at(log_time_ns, body["version"])
         self.stream.set_time("step", sequence=body["step"])
         action_set, choice = body["action_set"], body["choice"]
         chosen = int(action_set[choice]) if choice < len(action_set) else None
@@ -229,7 +248,8 @@ class RunView:
         labels = [str(int(action)) for action in action_set]
         self.stream.log(entity("embedding", "choices", actor), rr.Points2D(positions, colors=colours, radii=radii, labels=labels, show_labels=False))
 
-    def _embeddings(self, topic: str, body: dict[str, Any], log_time_ns: int) -> None:
+    def _embeddings(self, body: dict[str, Any], log_time_ns: int) -> None:
+        self._at(log_time_ns)
         vectors, split, cluster = body["vectors"], body["split"], body["cluster"]
         in_train = split == 0
         self.embeddings = body
@@ -248,8 +268,8 @@ class RunView:
             f"the two axes explain {self.projection.explained[0]:.1%} and {self.projection.explained[1]:.1%} "
             "of the training embeddings' variance", media_type=rr.MediaType.MARKDOWN))
 
-    def _eval(self, topic: str, body: dict[str, Any], log_time_ns: int) -> None:
-        self._version(body["version"])
+    def _eval(self, body: dict[str, Any], log_time_ns: int) -> None:
+        self._at(log_time_ns, body["version"])
         split = body["split"]
         self.stream.log(f"/eval/{split}/score", rr.Scalars(body["score"]))
         self.stream.log(f"/eval/{split}/ci95", rr.Scalars(body["ci95"]))

@@ -16,6 +16,9 @@ from services.recorder.lifetime import BATCH, ObserverLifetime, RunPresence, obs
 
 log = logging.getLogger("actgen.viewer")
 
+FLUSH_SECONDS = 1.0
+"""How often the episodes the view batches are logged (the live view lags by at most this)."""
+
 
 def live_viewer_url(run: RunConfig) -> str | None:
     """The viewer to stream to: the configured one, or one started here when there is a display."""
@@ -39,6 +42,7 @@ class ViewerService:
             log.info("kept the view of the run's earlier part as %s", kept)
         self.output = RerunOutput(run_dir / VIEW_FILE, node.keys.run_id, live_viewer_url(run))
         self.view = RunView(self.output.stream, run.record.frames_per_second)
+        self.flushed_at = time.monotonic()
 
     def run(self) -> None:
         observe(self)
@@ -55,7 +59,9 @@ class ViewerService:
         return received
 
     def tick(self) -> None:
-        """Nothing to do between drains: rerun flushes on its own."""
+        if time.monotonic() - self.flushed_at >= FLUSH_SECONDS:
+            self.view.flush()
+            self.flushed_at = time.monotonic()
 
     def publish_metrics(self) -> None:
         received = self.view.received
@@ -64,4 +70,5 @@ class ViewerService:
         self.node.publish_metrics(sum(received.values()), values)
 
     def close(self) -> None:
+        self.view.flush()
         self.output.close()
