@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import socket
 
 import jsonschema
 import numpy as np
@@ -19,6 +20,7 @@ from actgen.errors import UserError
 from actgen.record import reader
 from actgen.record.channels import ALIVE, channel_of
 from actgen.record.jsonform import from_json, json_schema, to_json
+from actgen.record.output import start_viewer
 from actgen.record.view import Projection, RunView
 from actgen.record.writer import RunRecorder
 
@@ -167,6 +169,18 @@ def test_the_view_keeps_at_most_frames_per_second_of_each_actor(tmp_path, monkey
     assert view.received["frames"] == 10 + 1
     assert view.actors == ["actor-0", "actor-1"]
     assert view.frames_shown == {"actor-0": 4, "actor-1": 1}
+
+
+def test_a_viewer_already_listening_is_used_not_started_again(monkeypatch):
+    def no_second_viewer(*args, **kwargs):
+        raise AssertionError(f"started a viewer: {args}")
+
+    monkeypatch.setattr("actgen.record.output.subprocess.Popen", no_second_viewer)
+    with socket.socket() as viewer:
+        viewer.bind(("127.0.0.1", 0))
+        viewer.listen()
+        port = viewer.getsockname()[1]
+        assert start_viewer(port) == f"rerun+http://127.0.0.1:{port}/proxy"
 
 
 def test_channel_of_names_the_schema_of_every_topic_of_the_contract():

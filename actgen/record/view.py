@@ -235,7 +235,8 @@ class RunView:
         described = f"action {chosen} (#{choice} of {len(action_set)})" if chosen is not None else f"#{choice}, outside the set of {len(action_set)}"
         self.stream.log(entity("frames", actor, "action"), rr.TextLog(
             f"version {body['version']}, step {body['step']}: {described}; available {action_set.tolist()}", level=rr.TextLogLevel.INFO))
-        if self.projection is not None:
+        known = self.embeddings is not None and ((action_set >= 0) & (action_set < len(self.embeddings["vectors"]))).all()
+        if known:  # frames carry no model id: a set these embeddings do not cover is not drawn
             self._log_choice(actor, action_set, choice)
 
     def _log_choice(self, actor: str, action_set: np.ndarray, choice: int) -> None:
