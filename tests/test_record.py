@@ -83,6 +83,9 @@ def test_json_schema_and_reader_both_refuse_what_the_codec_refuses():
         jsonschema.validate(fields, json_schema(schemas.EPISODE))
     with pytest.raises(Rejected, match="bad_array"):
         from_json(schemas.EPISODE, json.dumps(fields).encode())
+    fields["action_set"] = [1.5, 2.0]  # ids are integers: no silent rounding
+    with pytest.raises(Rejected, match="bad_array"):
+        from_json(schemas.EPISODE, json.dumps(fields).encode())
 
 
 def new_recorder(tmp_path, *overrides: str) -> tuple[RunRecorder, object]:

@@ -53,20 +53,20 @@ def wire_schema(schema: Schema) -> dict[str, Any]:
 
 
 def _jsonable(spec: Field, value: Any) -> Any:
-    if isinstance(spec, Array):
-        return np.asarray(value).tolist()
-    if isinstance(spec, ArrayMap):
-        raise ValueError("arrays of tensors are recorded as msgpack, not JSON")
-    return value
+    return np.asarray(value).tolist() if isinstance(spec, Array) else value
 
 
 def _from_jsonable(name: str, spec: Field, value: Any) -> Any:
     if not isinstance(spec, Array):
         return value
+    dtype = np.dtype(spec.dtypes[0])
     try:
-        return np.asarray(value, dtype=spec.dtypes[0])
-    except (TypeError, ValueError):
-        raise Rejected("bad_array", f"{name} is not an array of {spec.dtypes[0]}") from None
+        array = np.asarray(value)
+    except ValueError:  # ragged lists
+        raise Rejected("bad_array", f"{name} is not an array of {dtype.name}") from None
+    if array.size and not np.can_cast(array.dtype, dtype, casting="same_kind"):
+        raise Rejected("bad_array", f"{name} is not an array of {dtype.name}")
+    return array.astype(dtype)
 
 
 def _object(properties: dict[str, Any]) -> dict[str, Any]:
