@@ -21,6 +21,7 @@ from services.recorder.lifetime import BATCH, ObserverLifetime, RunPresence, obs
 
 log = logging.getLogger("actgen.recorder")
 
+
 def record_dir(run_dir: Path, instance: str) -> Path:
     """Where a recorder writes: `record/`, or `record/<instance>/` for a second recorder of a run."""
     return run_dir / RECORD_DIR if instance == "0" else run_dir / RECORD_DIR / instance
