@@ -19,6 +19,7 @@ from actgen.bus import schemas
 from actgen.bus.codec import decode, encode
 from actgen.bus.keys import Keys
 from actgen.bus.session import open_session
+from actgen.cli import main as actgen
 from actgen.config import BusConfig, load_config
 from actgen.errors import UserError
 from actgen.record import reader
@@ -121,7 +122,7 @@ def test_sigterm_finishes_the_file_with_every_message(bus):
     assert recorded_episodes(files[0]) == sent
 
 
-def test_sigkill_loses_at_most_the_open_chunk_and_salvage_recovers_the_rest(bus):
+def test_sigkill_loses_at_most_the_open_chunk_and_salvage_recovers_the_rest(bus, capsys):
     recorder, sent = record_then_stop(bus, signal.SIGKILL)
     partial = recorder.run_dir / "record" / f"{recorder.keys.run_id}.0000.mcap.partial"
     assert sorted((recorder.run_dir / "record").iterdir()) == [partial]
@@ -130,10 +131,9 @@ def test_sigkill_loses_at_most_the_open_chunk_and_salvage_recovers_the_rest(bus)
     with pytest.raises(UserError, match="actgen salvage"):
         reader.recording_files([partial])
 
-    salvaged = subprocess.run([sys.executable, "-m", "actgen.cli", "salvage", str(partial)], capture_output=True, text=True, timeout=60)
-    assert salvaged.returncode == 0, salvaged.stderr
+    assert actgen(["salvage", str(partial)]) == 0
     output = partial.with_name(partial.name.removesuffix(".partial"))
-    assert f"into {output}" in salvaged.stdout
+    assert f"into {output}" in capsys.readouterr().out
     recovered = recorded_episodes(output)
     assert recovered == sent[: len(recovered)]  # the first ones, byte for byte, none skipped
     open_chunk_capacity = CHUNK_KB * 1024 // (min(map(len, sent)) + MESSAGE_RECORD_OVERHEAD) + 1

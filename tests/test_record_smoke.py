@@ -18,6 +18,7 @@ import pytest
 from mcap.reader import make_reader
 from rerun.chunk import RrdReader
 
+from actgen.cli import main as actgen
 from actgen.config import load_saved_config
 from actgen.record import reader
 from actgen.record.replay import recorded_policy
@@ -118,11 +119,11 @@ def rrd_entity_paths(path: Path) -> set[str]:
     return {str(chunk.entity_path) for chunk in RrdReader(str(path)).stream()}
 
 
-def test_replay_gives_a_verified_rrd_with_the_views_of_the_live_viewer(smoke_run, tmp_path):
+def test_replay_gives_a_verified_rrd_with_the_views_of_the_live_viewer(smoke_run, tmp_path, monkeypatch, capsys):
+    monkeypatch.delenv("RERUN", raising=False)  # scripts/test.sh turns rerun off
     rrd = tmp_path / "replay.rrd"
-    replayed = run(sys.executable, "-m", "actgen.cli", "replay", str(smoke_run / "record"), "--rrd", str(rrd), "--quiet", timeout=120)
-    assert replayed.returncode == 0, replayed.stderr
-    assert f"into {rrd}" in replayed.stdout
+    assert actgen(["replay", str(smoke_run / "record"), "--rrd", str(rrd), "--quiet"]) == 0
+    assert f"into {rrd}" in capsys.readouterr().out
     for path in (rrd, smoke_run / "view.rrd"):
         verified = run(RERUN, "rrd", "verify", str(path), timeout=60)
         assert verified.returncode == 0, verified.stdout + verified.stderr
@@ -136,7 +137,7 @@ def test_replay_gives_a_verified_rrd_with_the_views_of_the_live_viewer(smoke_run
     assert paths == rrd_entity_paths(smoke_run / "view.rrd")  # live and replay: one code path
 
 
-def test_recorded_weights_are_the_checkpointed_ones_and_evaluate_from_the_recording(smoke_run):
+def test_recorded_weights_are_the_checkpointed_ones_and_evaluate_from_the_recording(smoke_run, capsys):
     files = reader.recording_files([smoke_run / "record"])
     best_version, best = load_policy_weights(smoke_run, "best")
     policy = recorded_policy(files, best_version)
@@ -144,7 +145,6 @@ def test_recorded_weights_are_the_checkpointed_ones_and_evaluate_from_the_record
     for name, tensor in best.items():
         np.testing.assert_array_equal(policy.tensors[name], tensor)
     assert policy.table.model_id == json.loads((smoke_run / "embedding_quality.json").read_text())["model_id"]
-    evaluated = run(sys.executable, "-m", "actgen.cli", "eval", "--from-mcap", str(files[0]), "--version", str(best_version),
-                    "--split", "test", "--episodes", "16", timeout=120)
-    assert evaluated.returncode == 0, evaluated.stderr
-    assert f"test (recorded weights, version {best_version}): " in evaluated.stdout and "over 16 episodes" in evaluated.stdout
+    assert actgen(["eval", "--from-mcap", str(files[0]), "--version", str(best_version), "--split", "test", "--episodes", "16"]) == 0
+    printed = capsys.readouterr().out
+    assert f"test (recorded weights, version {best_version}): " in printed and "over 16 episodes" in printed
