@@ -140,7 +140,7 @@ class UtilityPolicy(nn.Module):
         params = None
         if self.param_dim:
             alpha, beta = (1.0 + nn.functional.softplus(self.param_head(state))).chunk(2, dim=-1)
-            params = Beta(alpha, beta)
+            params = Beta(alpha, beta, validate_args=False)
         return PolicyOutput(logits, value, params)
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
@@ -149,7 +149,7 @@ class UtilityPolicy(nn.Module):
 
 def log_prob_and_entropy(output: PolicyOutput, choice: torch.Tensor, params: torch.Tensor, continuous_entropy_coef: float) -> tuple[torch.Tensor, torch.Tensor]:
     """The log-probability of (choice, params) and the entropy (discrete + coef * continuous)."""
-    categorical = Categorical(logits=output.logits)
+    categorical = Categorical(logits=output.logits, validate_args=False)
     log_prob = categorical.log_prob(choice)
     entropy = categorical.entropy()
     if output.params is not None:
@@ -179,7 +179,7 @@ def sample_actions(output: PolicyOutput, rng: np.random.Generator, deterministic
         draws = rng.random((len(probabilities), 1)) * cumulative[:, -1:]
         choice = np.minimum((cumulative < draws).sum(axis=1), probabilities.shape[1] - 1)
     choice_t = torch.as_tensor(choice, device=output.logits.device)
-    log_prob = Categorical(logits=output.logits).log_prob(choice_t)
+    log_prob = Categorical(logits=output.logits, validate_args=False).log_prob(choice_t)
     if output.params is None:
         return choice.astype(np.int64), np.zeros((len(choice), 0), dtype=np.float32), log_prob.cpu().numpy().astype(np.float32)
     alpha = output.params.concentration1.double().cpu().numpy()

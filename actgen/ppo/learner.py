@@ -69,10 +69,12 @@ class PPOLearner:
     def pending_env_steps(self) -> int:
         return sum(rollout.env_steps for rollout in self.pending)
 
-    def update(self) -> UpdateReport:
-        """One PPO update on every pending rollout; the version advances by one."""
-        rollouts = sorted(self.pending, key=lambda r: (r.actor, r.sequence))
-        self.pending = []
+    def update(self, rollouts: int | None = None) -> UpdateReport:
+        """One PPO update on the first `rollouts` pending rollouts in arrival order (all of them by
+        default); the version advances by one."""
+        taken = self.pending[:rollouts]
+        self.pending = self.pending[len(taken) :]
+        rollouts = sorted(taken, key=lambda r: (r.actor, r.sequence))
         batch = self._batch(rollouts)
         for group in self.optimizer.param_groups:
             group["lr"] = linear_lr(self.config, self.env_steps)

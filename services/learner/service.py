@@ -57,7 +57,7 @@ class LearnerService:
                 time.sleep(POLL_SECONDS)
                 continue
             update_started = time.perf_counter()
-            report = self.learner.update()
+            report = self.learner.update(self._batch_rollouts())
             update_seconds = time.perf_counter() - update_started
             if report.version % self.run_config.learner.checkpoint_every == 0 or self.learner.finished:
                 self.learner.save_checkpoint(self.checkpoint)
@@ -71,8 +71,13 @@ class LearnerService:
             current = {rollout.actor for rollout in self.learner.pending if rollout.version == self.learner.version}
             expected = self.run_config.actor.actors - len(set(actors.departed) - actors.alive)
             return bool(actors.alive) and actors.alive <= current and len(current) >= expected
-        wanted = self.run_config.learner.rollouts_per_update or self.run_config.actor.actors
-        return len(self.learner.pending) >= wanted
+        return len(self.learner.pending) >= self._batch_rollouts()
+
+    def _batch_rollouts(self) -> int | None:
+        """Rollouts per update: a fixed number, or (in sync mode) all those of the current version."""
+        if self.run_config.learner.sync:
+            return None
+        return self.run_config.learner.rollouts_per_update or self.run_config.actor.actors
 
     def _rollout_context(self) -> Context:
         return Context(
