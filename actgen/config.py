@@ -111,6 +111,10 @@ class ActorConfig(Section):
     envs_per_actor: int = 16
     frame_every: int = 256
     """Steps of env 0 between rendered frames sent to the viewer (0: none)."""
+    rollouts_per_version: int = 2
+    """An actor collects at most this many rollouts with one weights version, then waits for newer
+    weights: collection overlaps the learner's update without running ahead into rollouts the
+    learner would drop as stale (sync mode: one)."""
     torch_threads: int = 1
 
 

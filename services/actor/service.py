@@ -59,16 +59,18 @@ class ActorService:
         episodes = node.publisher(node.keys.episodes(self.instance))
         self.frames = node.publisher(node.keys.frames(self.instance))
         self.steps_taken = 0
-        collected_version = -1
+        per_version = 1 if self.run_config.learner.sync else self.run_config.actor.rollouts_per_version
+        collected_version, collected = -1, 0
         started, steps = time.perf_counter(), 0
         while not node.check_stop():
             self._pick_up_weights()
             if self.final:
                 break
-            if self.run_config.learner.sync and self.version <= collected_version:
+            if self.version == collected_version and collected >= per_version:
                 time.sleep(POLL_SECONDS)
                 continue
             rollout, finished = collector.collect(self._act, self.version, self.model_id)
+            collected = collected + 1 if rollout.version == collected_version else 1
             collected_version = rollout.version
             rollouts.put(encode(schemas.ROLLOUT, rollout.to_body()))
             for episode in finished:
