@@ -46,6 +46,7 @@ def service_main(name: str, make: ServiceFactory, threads: Callable[[RunConfig],
         torch.set_num_threads(threads(run))
         with open_session(run.bus) as session:
             node = Node(session, run_id_of(args.run), name, args.instance)
+            node.stop_with("launcher")
             for signum in (signal.SIGTERM, signal.SIGINT):
                 signal.signal(signum, lambda *_: node.request_stop())
             try:

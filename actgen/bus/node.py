@@ -33,6 +33,7 @@ class Node:
         self._metrics = session.declare_publisher(self.keys.metrics(service, instance))
         self._servers: list[LatestServer] = []
         self._control = self.inbox(self.keys.control, schemas.CONTROL)
+        self._supervisor: Liveliness | None = None
         self.stop_requested = False
 
     def publisher(self, key: str, reliable: bool = False) -> zenoh.Publisher:
@@ -76,10 +77,18 @@ class Node:
         return None
 
     def check_stop(self) -> bool:
-        """Whether a stop was requested on the control key (or by `request_stop`)."""
+        """Whether a stop was requested on the control key, by `request_stop`, or by the
+        supervisor's going away."""
         if self._control.drain():
             self.stop_requested = True
+        if self._supervisor is not None and not self._supervisor.poll() and self._supervisor.departed:
+            self.stop_requested = True
         return self.stop_requested
+
+    def stop_with(self, service: str) -> None:
+        """Stop once every instance of `service` that was seen has gone: a service started by a
+        launcher ends with it, even if the launcher was killed without a word."""
+        self._supervisor = self.watch(service)
 
     def request_stop(self) -> None:
         self.stop_requested = True

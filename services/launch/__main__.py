@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -15,7 +16,14 @@ from actgen.runs import prepare_run_dir
 from services.launch.launcher import Launcher, results_table
 
 
+def _interrupt(signum: int, frame) -> None:
+    raise KeyboardInterrupt
+
+
 def main(argv: list[str] | None = None) -> int:
+    # SIGTERM stops a run as Ctrl-C does; SIGINT too when the shell started us with it ignored.
+    signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGINT, _interrupt)
     parser = argparse.ArgumentParser(prog="deploy/local.sh", description="Run every actgen service of one run on this machine.")
     parser.add_argument("--env", default="gridworld")
     parser.add_argument("--preset", default="local")
