@@ -1,0 +1,62 @@
+"""Real components for the actor-learner tests: a smoke config, grid-world embeddings that need no
+training (the ground-truth features), a policy, an agent and the rollouts it collects."""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from actgen.config import RunConfig, load_config
+from actgen.embedding.table import EmbeddingTable
+from actgen.envs.action_sets import training_sampler
+from actgen.envs.gridworld.suite import SUITE, ground_truth_features
+from actgen.envs.vector import EpisodeSummary, VectorEnv
+from actgen.policy.agent import Agent
+from actgen.policy.build import make_policy
+from actgen.policy.utility import UtilityPolicy
+from actgen.ppo.rollout import Rollout, RolloutCollector
+
+CLUSTERS = 10
+
+
+def smoke_config(*overrides: str) -> RunConfig:
+    """The grid world's smoke preset with ground-truth embeddings and `key=value` overrides."""
+    return load_config("gridworld", "smoke", ["embedding.method=ground_truth", *overrides])
+
+
+def ground_truth_table(run: RunConfig) -> EmbeddingTable:
+    """Every grid-world action's ground-truth features, with the run's splits and, in place of
+    k-means, training clusters of equal size drawn at random."""
+    splits = SUITE.splits(run)
+    clusters = np.random.default_rng(run.seed).permutation(np.arange(len(splits.train)) % CLUSTERS)
+    return EmbeddingTable.build(ground_truth_features(), splits, clusters, "ground_truth")
+
+
+def training_env(run: RunConfig, table: EmbeddingTable, num_envs: int | None = None) -> VectorEnv:
+    sampling = run.sampling
+    sampler = training_sampler(sampling.mode, table.splits.train, table.cluster[table.splits.train], sampling.set_size, sampling.cluster_fraction)
+    return SUITE.make_vector_env(run, num_envs or run.actor.envs_per_actor, sampler)
+
+
+def policy_for(run: RunConfig, table: EmbeddingTable) -> UtilityPolicy:
+    return make_policy(run, training_env(run, table, 1), table.dim)
+
+
+def policy_tensors(policy: UtilityPolicy) -> dict[str, np.ndarray]:
+    """The tensors of a policy as the learner publishes them (float32 numpy arrays)."""
+    return {name: tensor.detach().to(torch.float32).numpy() for name, tensor in policy.state_dict().items()}
+
+
+class Actor:
+    """An actor without the bus: an agent with `policy`'s weights collecting rollouts."""
+
+    def __init__(self, run: RunConfig, table: EmbeddingTable, name: str = "actor-0", seed: int = 0, policy: UtilityPolicy | None = None):
+        self.env = training_env(run, table)
+        self.agent = Agent(make_policy(run, self.env, table.dim), np.array(table.vectors), torch.device("cpu"), seed)
+        if policy is not None:
+            self.agent.load_weights(policy_tensors(policy))
+        self.collector = RolloutCollector(self.env, run.ppo.rollout_steps, name, seed)
+        self.model_id = table.model_id
+
+    def collect(self, version: int = 0) -> tuple[Rollout, list[EpisodeSummary]]:
+        return self.collector.collect(self.agent.act, version, self.model_id)
