@@ -226,7 +226,10 @@ def _array(name: str, spec: Array, value: Any, dims: dict[str, int]) -> np.ndarr
     if not isinstance(data, bytes) or len(data) != math.prod(shape) * dtype.itemsize:
         raise Rejected("bad_array", f"{name}: {len(data) if isinstance(data, bytes) else '?'} bytes do not fill {shape} {dtype.name}")
     _check_shape(name, spec.shape, shape, dims)
-    array = np.frombuffer(data, dtype=dtype).reshape(shape)
+    try:
+        array = np.frombuffer(data, dtype=dtype).reshape(shape)
+    except ValueError as error:  # more dimensions than numpy allows, or sizes that overflow
+        raise Rejected("bad_shape", f"{name} cannot have shape {shape}: {error}") from None
     if array.size and dtype.kind == "f" and spec.finite and not np.isfinite(array).all():
         raise Rejected("non_finite", f"{name} holds NaN or infinite values")
     if array.size and ((spec.low is not None and array.min() < spec.low) or (spec.high is not None and array.max() > spec.high)):

@@ -130,7 +130,7 @@ ROLLOUT = Schema(
         "set_index": Array(("int32",), ("T", "N"), low=0),
         "choice": Array(IDS, ("T", "N"), low=0),
         "params": Array(("float32",), ("T", "N", "P"), low=-1.0, high=1.0),
-        "logp": Array(("float32",), ("T", "N"), high=0.0),
+        "logp": Array(("float32",), ("T", "N")),  # a log-density where actions have parameters: may be > 0
         "reward": Array(("float32",), ("T", "N")),
         "terminated": Array(("bool",), ("T", "N")),
         "truncated": Array(("bool",), ("T", "N")),
