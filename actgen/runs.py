@@ -24,10 +24,10 @@ def prepare_run_dir(run_dir: str | Path, config: RunConfig) -> Path:
 
 
 def run_id_of(run_dir: str | Path) -> str:
-    """The bus name of a run: its directory's name, with anything but letters, digits, '_', '.'
-    and '-' replaced by '_'."""
+    """The bus name of a run: its directory's name, with anything but ASCII letters, digits, '_',
+    '.' and '-' replaced by '_'."""
     name = Path(run_dir).resolve().name
-    return "".join(c if c.isalnum() or c in "_.-" else "_" for c in name) or "run"
+    return "".join(c if (c.isascii() and c.isalnum()) or c in "_.-" else "_" for c in name) or "run"
 
 
 BEST_WEIGHTS = Path("checkpoints") / "best.safetensors"

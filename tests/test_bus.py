@@ -1,0 +1,215 @@
+"""The bus on real zenoh sessions over loopback: the default session config, late joiners served by
+the queryables, liveliness tokens that come and go with nodes, inboxes that count what they
+reject, the control key, and the key expressions."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from contextlib import ExitStack, contextmanager
+from typing import Any
+
+import numpy as np
+import pytest
+import zenoh
+
+from actgen.bus import schemas
+from actgen.bus.codec import Context, encode
+from actgen.bus.keys import Keys
+from actgen.bus.node import Node
+from actgen.bus.session import effective_settings, open_session, zenoh_config
+from actgen.config import BusConfig
+from actgen.errors import UserError
+from actgen.runs import run_id_of
+from rl_helpers import ground_truth_table, policy_for, policy_tensors, smoke_config
+from services.common import fetch_embeddings, weights_context
+from services.embedder.service import embeddings_body
+from services.launch.launcher import free_loopback_port
+
+RUN_ID = "bus-test"
+PATIENCE_SECONDS = 20.0
+"""How long a test waits for something the bus should deliver (a deadline, not a timing check)."""
+
+
+def eventually(probe: Callable[[], Any], what: str) -> Any:
+    """Poll `probe` until it returns something truthy; fail after PATIENCE_SECONDS."""
+    deadline = time.monotonic() + PATIENCE_SECONDS
+    while time.monotonic() < deadline:
+        value = probe()
+        if value:
+            return value
+        time.sleep(0.01)
+    pytest.fail(f"the bus never delivered {what}")
+
+
+@pytest.fixture(scope="module")
+def endpoint() -> Iterator[str]:
+    """A router on loopback, as the launcher runs one, that the test's sessions connect to."""
+    address = f"tcp/127.0.0.1:{free_loopback_port()}"
+    with open_session(BusConfig(mode="router", listen=[address])):
+        yield address
+
+
+@contextmanager
+def node(endpoint: str, service: str, instance: str = "0") -> Iterator[Node]:
+    """A node on a session of its own (as each service process has), closed at the end."""
+    with open_session(BusConfig(connect=[endpoint])) as session:
+        created = Node(session, RUN_ID, service, instance)
+        try:
+            yield created
+        finally:
+            created.close()
+
+
+@pytest.fixture(scope="module")
+def run():
+    return smoke_config()
+
+
+@pytest.fixture(scope="module")
+def table(run):
+    return ground_truth_table(run)
+
+
+def test_default_sessions_listen_on_loopback_only_and_do_not_scout_by_multicast():
+    assert effective_settings(zenoh_config(BusConfig())) == {
+        "mode": "peer", "listen": ["tcp/127.0.0.1:0"], "connect": [], "multicast_scouting": False,
+    }
+
+
+def test_a_session_links_to_the_router_over_loopback(endpoint):
+    with open_session(BusConfig(connect=[endpoint])) as session:
+        links = eventually(lambda: list(session.info.links()), "a link to the router")
+        assert all(link.interfaces == ["lo"] for link in links)
+        assert all(str(link.src).startswith("tcp/127.0.0.1:") and str(link.dst) == endpoint for link in links)
+
+
+def test_an_unreadable_zenoh_config_file_is_a_user_error(tmp_path):
+    bad = tmp_path / "zenoh.json5"
+    bad.write_text("{ mode: ")
+    with pytest.raises(UserError, match="cannot load zenoh config"):
+        zenoh_config(BusConfig(config_file=str(bad)))
+
+
+def test_a_late_joiner_gets_the_embeddings_from_the_queryable(endpoint, table):
+    with node(endpoint, "embedder") as embedder:
+        payload = encode(schemas.EMBEDDINGS, embeddings_body(table, "gridworld"))
+        embedder.serve_latest(embedder.keys.embeddings).update(payload)
+        embedder.publisher(embedder.keys.embeddings, reliable=True).put(payload)  # before anyone listens
+        with node(endpoint, "actor", "actor-late") as late:
+            fetched = fetch_embeddings(late, num_actions=len(table.ids))
+    assert fetched.model_id == table.model_id and fetched.method == "ground_truth"
+    np.testing.assert_array_equal(fetched.vectors, table.vectors)
+    np.testing.assert_array_equal(fetched.cluster, table.cluster)
+    np.testing.assert_array_equal(fetched.splits.test, table.splits.test)
+
+
+def test_a_late_joiner_gets_the_latest_weights_and_then_the_newer_ones(endpoint, run, table):
+    tensors = policy_tensors(policy_for(run, table))
+
+    def weights(version: int) -> bytes:
+        scaled = {name: array + version for name, array in tensors.items()}
+        return encode(schemas.WEIGHTS, {"version": version, "model_id": table.model_id, "env_steps": 256 * version, "final": False,
+                                        "published_at": time.time(), "tensors": scaled})
+
+    with node(endpoint, "learner") as learner:
+        publisher = learner.publisher(learner.keys.weights, reliable=True)
+        server = learner.serve_latest(learner.keys.weights)
+        for version in range(3):
+            server.update(weights(version))
+            publisher.put(weights(version))
+        with node(endpoint, "actor", "actor-late") as late:
+            context = weights_context(table.model_id, tensors)
+            inbox = late.inbox(late.keys.weights, schemas.WEIGHTS, latest_only=True, capacity=2)
+            # as the actor does: a session just opened may not know the queryable yet, so ask again
+            latest = late.wait_for(lambda: late.fetch_latest(late.keys.weights, schemas.WEIGHTS, context), "weights",
+                                   timeout=PATIENCE_SECONDS, retry_seconds=0.05)
+            assert latest["version"] == 2 and latest["env_steps"] == 512
+            name = next(iter(tensors))
+            np.testing.assert_array_equal(latest["tensors"][name], tensors[name] + 2)
+
+            server.update(weights(3))
+            eventually(lambda: publisher.matching_status.matching, "the late joiner's subscription at the learner")
+            publisher.put(weights(3))
+            newer = eventually(lambda: inbox.drain(context), "the next weights")
+            assert [body["version"] for _, body in newer] == [3]
+
+
+def test_a_query_with_no_server_gives_none(endpoint):
+    with node(endpoint, "actor", "lonely") as lonely:
+        assert lonely.fetch_latest(lonely.keys.embeddings, schemas.EMBEDDINGS, timeout=0.5) is None
+        with pytest.raises(TimeoutError, match="no embeddings"):
+            lonely.wait_for(lambda: None, "embeddings", timeout=0.2, retry_seconds=0.05)
+
+
+def test_liveliness_tokens_appear_and_go_with_their_nodes(endpoint):
+    with node(endpoint, "learner") as learner:
+        actors = learner.watch("actor")
+        with ExitStack() as stack:
+            stack.enter_context(node(endpoint, "actor", "actor-0"))
+            stack.enter_context(node(endpoint, "actor", "actor-1"))
+            stack.enter_context(node(endpoint, "evaluator"))  # another service: not an actor
+            eventually(lambda: actors.poll() == {"actor-0", "actor-1"}, "both actors' tokens")
+        eventually(lambda: not actors.poll(), "the tokens' deletion")
+        assert sorted(actors.departed) == ["actor-0", "actor-1"]
+        with node(endpoint, "actor", "actor-0"):
+            eventually(lambda: actors.poll() == {"actor-0"}, "the returning actor's token")
+
+
+def test_a_watcher_that_joins_late_sees_the_nodes_already_there(endpoint):
+    with node(endpoint, "actor", "actor-7"), node(endpoint, "learner") as learner:
+        actors = learner.watch("actor")
+        eventually(lambda: actors.poll() == {"actor-7"}, "the existing token")
+
+
+def test_an_inbox_counts_and_drops_what_it_rejects_and_keeps_the_rest(endpoint):
+    with node(endpoint, "learner") as learner, node(endpoint, "actor", "actor-0") as actor:
+        inbox = learner.inbox(learner.keys.episodes(), schemas.EPISODE)
+        metrics = learner.inbox(learner.keys.metrics("learner", "0"), schemas.METRICS)
+        publisher = actor.publisher(actor.keys.episodes("actor-0"), reliable=True)
+        good = {"actor": "actor-0", "version": 1, "env_index": 0, "episode_return": 1.0, "score": 1.0, "length": 9,
+                "action_set": np.arange(50, dtype=np.int64)}
+        eventually(lambda: publisher.matching_status.matching, "the subscription at the publisher")
+        publisher.put(b"\x93 not an actgen message")
+        publisher.put(encode(schemas.EPISODE, {**good, "action_set": np.array([5000])}))
+        publisher.put(encode(schemas.METRICS, {"service": "x", "instance": "y", "step": 0, "time": 0.0, "values": {}}))
+        publisher.put(encode(schemas.EPISODE, good))
+        received: list = []
+        eventually(lambda: received.extend(inbox.drain(Context(num_actions=1024))) or received, "the valid episode")
+        eventually(lambda: sum(learner.rejections.counts.values()) == 3, "three rejections")
+        assert [body["length"] for _, body in received] == [9]
+        assert [key for key, _ in received] == [actor.keys.episodes("actor-0")]
+        assert learner.rejections.counts == {"malformed": 1, "unknown_action": 1, "wrong_schema": 1}
+        learner.publish_metrics(5, {"loss": 0.5})
+        published = eventually(lambda: metrics.drain(), "the learner's metrics")
+        assert published[0][1]["values"] == {"loss": 0.5, "rejected/malformed": 1.0, "rejected/unknown_action": 1.0, "rejected/wrong_schema": 1.0}
+
+
+def test_a_stop_on_the_control_key_reaches_every_node(endpoint):
+    with node(endpoint, "launcher") as launcher, node(endpoint, "actor", "actor-0") as actor, node(endpoint, "learner") as learner:
+        assert not actor.check_stop() and not learner.check_stop()
+        control = launcher.publisher(launcher.keys.control)
+        stop = encode(schemas.CONTROL, {"command": "stop", "reason": "test"})
+
+        def everyone_stopped() -> bool:
+            control.put(stop)  # again until it arrives: subscriptions take a moment to spread
+            return actor.check_stop() & learner.check_stop()
+
+        eventually(everyone_stopped, "the stop to the actor and the learner")
+        assert actor.wait_for(lambda: None, "weights") is None  # a stopped node waits for nothing
+
+
+def test_keys_live_under_the_run_and_refuse_wildcards():
+    keys = Keys("gridworld-smoke-s1")
+    assert keys.rollouts("actor-0") == "actgen/gridworld-smoke-s1/rollouts/actor-0"
+    assert keys.alive("actor") == "actgen/gridworld-smoke-s1/alive/actor/*"
+    assert keys.topic_of(keys.metrics("learner", "0")) == "metrics/learner/0"
+    assert zenoh.KeyExpr(keys.rollouts()).intersects(zenoh.KeyExpr(keys.rollouts("actor-3")))
+    for bad in ("a/b", "*", "**", "", "run id"):
+        with pytest.raises(ValueError):
+            Keys(bad)
+
+
+@pytest.mark.parametrize("directory", ["runs/gridworld smoke", "runs/expérience-1", "runs/实验", "runs/a*b"])
+def test_every_run_directory_gives_a_valid_run_id(directory):
+    assert Keys(run_id_of(directory)).run_id
