@@ -94,12 +94,11 @@ def test_arrays_are_decoded_without_a_copy_and_read_only(bodies):
     assert not decoded["obs"].flags.writeable and not decoded["obs"].flags.owndata
 
 
-def test_uint8_observations_travel_as_uint8(bodies):
-    data = payload(bodies, "actgen.rollout")
+def test_uint8_observations_travel_as_one_byte_each(bodies):
     obs = bodies["actgen.rollout"]["obs"]
+    wire = raw_message(bodies, "actgen.rollout")["body"]["obs"]
     assert obs.dtype == np.uint8
-    # the observations take one byte each on the wire
-    assert len(data) < obs.size * 2 + 200_000
+    assert wire["dtype"] == "|u1" and wire["shape"] == list(obs.shape) and len(wire["data"]) == obs.size
 
 
 def test_truncated_and_non_msgpack_payloads_are_malformed(bodies):
@@ -224,6 +223,28 @@ def test_rollouts_inconsistent_with_themselves_are_rejected(bodies):
     choice[0, 0] = set_size + 1
     assert reason(payload(bodies, "actgen.rollout", choice=choice), "actgen.rollout") == "unknown_action"
     assert reason(payload(bodies, "actgen.rollout", truncated_obs=rollout["truncated_obs"][1:]), "actgen.rollout") == "bad_shape"
+
+
+def test_a_stop_choice_is_valid_only_where_the_env_has_one(bodies):
+    """Choice K (one past a set of K) is the stop of stop-choice envs; anywhere else the learner
+    would index past the set's logits."""
+    rollout = bodies["actgen.rollout"]
+    set_size = rollout["set_table"].shape[1]
+    choice = rollout["choice"].copy()
+    choice[0, 0] = set_size
+    stop = payload(bodies, "actgen.rollout", choice=choice)
+    assert reason(stop, "actgen.rollout", Context(stop_choice=False)) == "unknown_action"
+    assert decode(stop, schemas.ROLLOUT, Context(stop_choice=True))["choice"][0, 0] == set_size
+    choice[0, 0] = set_size + 1
+    assert reason(payload(bodies, "actgen.rollout", choice=choice), "actgen.rollout", Context(stop_choice=True)) == "unknown_action"
+
+
+def test_action_parameters_must_have_the_envs_length(bodies):
+    rollout = bodies["actgen.rollout"]
+    params = np.zeros((*rollout["choice"].shape, 2), np.float32)
+    data = payload(bodies, "actgen.rollout", params=params)
+    assert reason(data, "actgen.rollout", Context(param_dim=0)) == "bad_shape"
+    assert decode(data, schemas.ROLLOUT, Context(param_dim=2))["params"].shape[2] == 2
 
 
 def test_rollouts_must_fit_the_learner(bodies):

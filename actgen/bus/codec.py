@@ -47,6 +47,9 @@ class Context:
     current_version: int | None = None
     model_id: str | None = None
     tensor_shapes: Mapping[str, tuple[int, ...]] | None = None
+    stop_choice: bool | None = None
+    """Whether a choice one past the set (stop) is valid; None: allowed, not checked."""
+    param_dim: int | None = None
 
 
 @dataclass(frozen=True)

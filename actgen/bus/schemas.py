@@ -107,8 +107,11 @@ def _check_rollout(body: dict[str, Any], context: Context) -> None:
     sets, set_size = body["set_table"].shape
     if body["set_index"].size and body["set_index"].max() >= sets:
         raise Rejected("out_of_range", "set_index points past set_table")
-    if body["choice"].size and body["choice"].max() > set_size:
-        raise Rejected("unknown_action", f"a choice past the set of {set_size}")
+    choices = set_size if context.stop_choice is False else set_size + 1
+    if body["choice"].size and body["choice"].max() >= choices:
+        raise Rejected("unknown_action", f"a choice past the {choices} choices of a set of {set_size}")
+    if context.param_dim is not None and body["params"].shape[2] != context.param_dim:
+        raise Rejected("bad_shape", f"{body['params'].shape[2]} action parameters, this env's actions have {context.param_dim}")
     if len(body["truncated_obs"]) != int(body["truncated"].sum()):
         raise Rejected("bad_shape", "truncated_obs must hold one observation per truncated step")
     if (body["terminated"] & body["truncated"]).any():

@@ -81,6 +81,8 @@ class LearnerService:
             observation_dtype=self.observation.dtype.name,
             current_version=self.learner.version,
             model_id=self.model_id,
+            stop_choice=self.learner.policy.stop_choice,
+            param_dim=self.learner.policy.param_dim,
         )
 
     def _publish_weights(self) -> None:
