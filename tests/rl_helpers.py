@@ -1,9 +1,15 @@
 """Real components for the actor-learner tests: a smoke config, grid-world embeddings that need no
-training (the ground-truth features), a policy, an agent and the rollouts it collects."""
+training (the ground-truth features), a policy, an agent and the rollouts it collects; and a
+patient wait for what the bus delivers."""
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
+import pytest
 import torch
 
 from actgen.config import RunConfig, load_config
@@ -60,3 +66,15 @@ class Actor:
 
     def collect(self, version: int = 0) -> tuple[Rollout, list[EpisodeSummary]]:
         return self.collector.collect(self.agent.act, version, self.model_id)
+
+
+def eventually(probe: Callable[[], Any], what: str, patience: float) -> Any:
+    """Poll `probe` until it returns something truthy, and return that; fail after `patience`
+    seconds (a deadline for what should happen, never a measure of how fast it happens)."""
+    deadline = time.monotonic() + patience
+    while time.monotonic() < deadline:
+        value = probe()
+        if value:
+            return value
+        time.sleep(0.02)
+    pytest.fail(f"never saw {what} in {patience:.0f} s")

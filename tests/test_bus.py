@@ -21,6 +21,7 @@ from actgen.bus.session import effective_settings, open_session, zenoh_config
 from actgen.config import BusConfig
 from actgen.errors import UserError
 from actgen.runs import run_id_of
+import rl_helpers
 from rl_helpers import ground_truth_table, policy_for, policy_tensors, smoke_config
 from services.common import fetch_embeddings, weights_context
 from services.embedder.service import embeddings_body
@@ -32,14 +33,7 @@ PATIENCE_SECONDS = 20.0
 
 
 def eventually(probe: Callable[[], Any], what: str) -> Any:
-    """Poll `probe` until it returns something truthy; fail after PATIENCE_SECONDS."""
-    deadline = time.monotonic() + PATIENCE_SECONDS
-    while time.monotonic() < deadline:
-        value = probe()
-        if value:
-            return value
-        time.sleep(0.01)
-    pytest.fail(f"the bus never delivered {what}")
+    return rl_helpers.eventually(probe, what, PATIENCE_SECONDS)
 
 
 @pytest.fixture(scope="module")
@@ -197,6 +191,24 @@ def test_a_stop_on_the_control_key_reaches_every_node(endpoint):
 
         eventually(everyone_stopped, "the stop to the actor and the learner")
         assert actor.wait_for(lambda: None, "weights") is None  # a stopped node waits for nothing
+
+
+def test_a_flood_on_the_control_key_does_not_stall_a_node_that_is_busy(endpoint):
+    """A node checks for a stop only between pieces of work; meanwhile a flood of stops (more than
+    any channel holds) must not block its session, which still delivers everything else."""
+    with node(endpoint, "launcher") as launcher, node(endpoint, "learner") as busy:
+        episodes = busy.inbox(busy.keys.episodes(), schemas.EPISODE)
+        control = launcher.publisher(launcher.keys.control)
+        episode = launcher.publisher(launcher.keys.episodes("actor-0"))
+        eventually(lambda: control.matching_status.matching and episode.matching_status.matching, "the subscriptions")
+        stop = encode(schemas.CONTROL, {"command": "stop", "reason": "test"})
+        for _ in range(1000):
+            control.put(stop)
+            launcher.check_stop()  # the launcher drains its own control channel as it goes
+        episode.put(encode(schemas.EPISODE, {"actor": "actor-0", "version": 0, "env_index": 0, "episode_return": 0.0, "score": 0.0,
+                                             "length": 1, "action_set": np.arange(3, dtype=np.int64)}))
+        eventually(episodes.drain, "the episode after the flood")
+        assert busy.check_stop()
 
 
 def test_keys_live_under_the_run_and_refuse_wildcards():

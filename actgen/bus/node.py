@@ -20,6 +20,8 @@ from actgen.bus.keys import Keys
 
 POLL_SECONDS = 0.002
 """How long a waiting loop sleeps between looks at its channels."""
+CONTROL_CAPACITY = 16
+"""Control messages kept until a service next checks for a stop (the newest, when more come)."""
 
 
 class Node:
@@ -32,7 +34,8 @@ class Node:
         self.token = session.liveliness().declare_token(self.keys.alive(service, instance))
         self._metrics = session.declare_publisher(self.keys.metrics(service, instance))
         self._servers: list[LatestServer] = []
-        self._control = self.inbox(self.keys.control, schemas.CONTROL)
+        # A ring: a flood of stops while the service is busy drops old ones instead of blocking the session.
+        self._control = self.inbox(self.keys.control, schemas.CONTROL, capacity=CONTROL_CAPACITY, latest_only=True)
         self.stop_requested = False
 
     def publisher(self, key: str, reliable: bool = False) -> zenoh.Publisher:
