@@ -14,7 +14,9 @@ from torch import nn
 
 from actgen.config import PolicyConfig
 from actgen.policy.agent import Agent
+from actgen.policy.evaluate import SplitEvaluator
 from actgen.policy.utility import PolicyOutput, UtilityPolicy, log_prob_and_entropy, sample_actions
+from rl_helpers import ground_truth_table, policy_for, policy_tensors, smoke_config
 
 ACTIONS = 30
 EMBEDDING_DIM = 5
@@ -193,3 +195,19 @@ def test_policies_with_the_same_seed_start_identical_whatever_the_global_rng():
     assert first.keys() == second.keys()
     for name in first:
         torch.testing.assert_close(first[name], second[name])
+
+
+def test_an_evaluation_depends_only_on_its_weights_split_and_episodes():
+    """What was evaluated before does not change the next result, so `actgen eval` of a run's
+    best version reproduces the figure in its results.json."""
+    run = smoke_config()
+    table = ground_truth_table(run)
+    evaluator = SplitEvaluator(run, table)
+    weights = policy_tensors(policy_for(run, table))
+    other = policy_tensors(policy_for(run.model_copy(update={"seed": run.seed + 1}), table))
+    first = evaluator(weights, "val", 48)
+    assert first.episode_return > 0, "the episodes must differ in something for the comparison to mean anything"
+    evaluator(other, "val", 48)
+    evaluator(weights, "test", 48)
+    assert evaluator(weights, "val", 48) == first
+    assert SplitEvaluator(run, table)(weights, "val", 48) == first

@@ -61,6 +61,8 @@ def _round_robin(per_env: list[list[float]], episodes: int) -> np.ndarray:
 
 SPLIT_SEED_OFFSET = {"train": 101, "val": 202, "test": 303}
 """Each split's episodes come from their own fixed seeds, the same for every version evaluated."""
+ACTION_STREAM = 1
+"""Spawn key of the agent's action draws, apart from the episodes' stream of the same seed."""
 
 
 class SplitEvaluator:
@@ -84,8 +86,12 @@ class SplitEvaluator:
 
     def __call__(self, tensors: Mapping[str, np.ndarray], split: str, episodes: int) -> EvalResult:
         self.agent.load_weights(tensors)
+        seed = self.run.seed * 1000 + SPLIT_SEED_OFFSET[split]
+        # The action draws restart too, so that an evaluation depends only on its weights, split and
+        # episode count (`actgen eval` reproduces results.json), not on what was evaluated before.
+        self.agent.rng = np.random.default_rng([seed, ACTION_STREAM])
         env = self.make_env(split, self.run.evaluator.envs)
         try:
-            return evaluate(self.agent, env, episodes, self.run.seed * 1000 + SPLIT_SEED_OFFSET[split])
+            return evaluate(self.agent, env, episodes, seed)
         finally:
             env.close()
