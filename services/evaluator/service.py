@@ -31,6 +31,9 @@ class EvaluatorService:
 
     def run(self) -> None:
         run, node = self.run_config, self.node
+        # Subscribed before anything else, so that no version due for validation (version 0
+        # included) is published before this evaluator listens.
+        weights = node.inbox(node.keys.weights, schemas.WEIGHTS, capacity=256)
         table = fetch_embeddings(node, get_suite(run.env).num_actions)
         if table is None:
             return
@@ -38,7 +41,6 @@ class EvaluatorService:
         self.model_id = table.model_id
         self.tensors = self.evaluate.policy_tensors()
         self.best: tuple[float, int, dict] | None = None
-        weights = node.inbox(node.keys.weights, schemas.WEIGHTS, capacity=256)
         due: list[dict] = []
         self.evaluated = -1
         while not node.check_stop():

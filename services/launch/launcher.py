@@ -34,6 +34,7 @@ from services.learner.service import LearnerService
 STOP_GRACE_SECONDS = 15.0
 """How long services get to exit after a stop before they are terminated."""
 POLL_SECONDS = 0.2
+STOPPED = "the run was stopped by a stop on its control key before its final evaluation; run the same command again to resume"
 
 SERVICE_CLASSES = {"embedder": EmbedderService, "learner": LearnerService, "actor": ActorService, "evaluator": EvaluatorService}
 
@@ -90,7 +91,7 @@ class Launcher:
             try:
                 self._follow_progress(node)
                 if self.in_process:
-                    self._run_threads(session, results)
+                    self._run_threads(session, node, results)
                 else:
                     self._run_processes(node, results)
             finally:
@@ -103,6 +104,8 @@ class Launcher:
         services = [self._spawn(name, instance, logs) for name, instance in service_plan(self.run)]
         try:
             while not results.exists():
+                if node.check_stop():
+                    raise UserError(STOPPED)
                 self._report()
                 for service in services:
                     code = service.process.poll()
@@ -134,7 +137,7 @@ class Launcher:
                 service.process.kill()
                 service.process.wait()
 
-    def _run_threads(self, session, results: Path) -> None:
+    def _run_threads(self, session, launcher: Node, results: Path) -> None:
         torch.set_num_threads(self.run.learner.torch_threads)
         nodes, threads, errors = [], [], []
         for name, instance in service_plan(self.run):
@@ -146,6 +149,8 @@ class Launcher:
             thread.start()
         try:
             while not results.exists() and not errors:
+                if launcher.check_stop():
+                    raise UserError(STOPPED)
                 self._report()
                 time.sleep(POLL_SECONDS)
         finally:
