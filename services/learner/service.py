@@ -15,7 +15,7 @@ from actgen.config import RunConfig
 from actgen.devices import resolve_device
 from actgen.envs.action_sets import FixedSet
 from actgen.envs.suite import get_suite
-from actgen.policy.build import make_policy
+from actgen.policy.build import make_policy, policy_embeddings
 from actgen.ppo.learner import PPOLearner, UpdateReport
 from actgen.ppo.rollout import Rollout
 from actgen.runs import LEARNER_CHECKPOINT
@@ -36,7 +36,7 @@ class LearnerService:
         self.observation = probe.observation_space
         policy = make_policy(self.run_config, probe, table.dim)
         probe.close()
-        self.learner = PPOLearner(policy, torch.from_numpy(np.array(table.vectors)), self.run_config, resolve_device(self.run_config.ppo.device))
+        self.learner = PPOLearner(policy, torch.from_numpy(policy_embeddings(self.run_config, table)), self.run_config, resolve_device(self.run_config.ppo.device))
         if self.checkpoint.exists():
             self.learner.load_checkpoint(self.checkpoint)
         self.model_id = table.model_id
@@ -57,7 +57,7 @@ class LearnerService:
                 time.sleep(POLL_SECONDS)
                 continue
             update_started = time.perf_counter()
-            report = self.learner.update()
+            report = self.learner.update(self._batch_rollouts())
             update_seconds = time.perf_counter() - update_started
             if report.version % self.run_config.learner.checkpoint_every == 0 or self.learner.finished:
                 self.learner.save_checkpoint(self.checkpoint)
@@ -71,8 +71,13 @@ class LearnerService:
             current = {rollout.actor for rollout in self.learner.pending if rollout.version == self.learner.version}
             expected = self.run_config.actor.actors - len(set(actors.departed) - actors.alive)
             return bool(actors.alive) and actors.alive <= current and len(current) >= expected
-        wanted = self.run_config.learner.rollouts_per_update or self.run_config.actor.actors
-        return len(self.learner.pending) >= wanted
+        return len(self.learner.pending) >= self._batch_rollouts()
+
+    def _batch_rollouts(self) -> int | None:
+        """Rollouts per update: a fixed number, or (in sync mode) all those of the current version."""
+        if self.run_config.learner.sync:
+            return None
+        return self.run_config.learner.rollouts_per_update or self.run_config.actor.actors
 
     def _rollout_context(self) -> Context:
         return Context(
