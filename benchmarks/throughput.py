@@ -7,7 +7,8 @@ the in-process mode (every service a thread of one process), with the learner's 
     python benchmarks/throughput.py --updates 40  # longer runs, steadier figures
 
 Each mode is a real run of the grid world started by the launcher, with the `local` preset's
-rollout and batch sizes and ground-truth embeddings (so that no embedder is trained). An observer
+rollout and batch sizes and ground-truth embeddings (so that no embedder is trained), without the
+recorder and the viewer (benchmarks/recording.py measures those). An observer
 process on the run's bus records the metrics the learner and the actors publish and when each
 weights version reaches it. The learner's rate is measured from its published env_steps between
 its WARMUP_UPDATES-th update and its last, so that start-up is left out. Figures are printed,
@@ -121,7 +122,7 @@ def run_mode(mode: Mode, updates: int, root: Path) -> Figures:
     run.actor.actors = mode.actors
     run.learner.sync = mode.sync
     prepare_run_dir(run_dir, run)
-    launcher = Launcher(run, run_dir, in_process=mode.in_process, quiet=True)
+    launcher = Launcher(run, run_dir, in_process=mode.in_process, quiet=True, record=False, view=False)
     recording = run_dir / "observed.jsonl"
     observer = subprocess.Popen([sys.executable, __file__, "--observe", launcher.endpoint, run_id_of(run_dir), str(recording)])
     busy_before, own_before, started = machine_cpu_seconds()[0], own_cpu_seconds(), time.perf_counter()

@@ -49,8 +49,8 @@ def policy_for(run: RunConfig, table: EmbeddingTable) -> UtilityPolicy:
 
 
 def policy_tensors(policy: UtilityPolicy) -> dict[str, np.ndarray]:
-    """The tensors of a policy as the learner publishes them (float32 numpy arrays)."""
-    return {name: tensor.detach().to(torch.float32).numpy() for name, tensor in policy.state_dict().items()}
+    """The tensors of a policy as the learner publishes them (numpy arrays of their own dtypes)."""
+    return {name: tensor.detach().numpy() for name, tensor in policy.state_dict().items()}
 
 
 class Actor:

@@ -261,13 +261,17 @@ def test_rollouts_must_fit_the_learner(bodies):
 def test_weights_must_fit_the_receivers_policy(bodies):
     weights = bodies["actgen.weights"]
     data = payload(bodies, "actgen.weights")
-    shapes = {name: array.shape for name, array in weights["tensors"].items()}
+    shapes = {name: (array.shape, array.dtype.name) for name, array in weights["tensors"].items()}
+    assert {dtype for _, dtype in shapes.values()} == {"float32", "float64"}  # parameters, normaliser statistics
     assert decode(data, schemas.WEIGHTS, Context(model_id=weights["model_id"], tensor_shapes=shapes, current_version=3))
     assert reason(data, "actgen.weights", Context(model_id="0123456789abcdef")) == "wrong_model"
     assert reason(data, "actgen.weights", Context(current_version=4)) == "stale_version"
-    assert reason(data, "actgen.weights", Context(tensor_shapes={**shapes, "extra.weight": (1,)})) == "bad_tensors"
+    assert reason(data, "actgen.weights", Context(tensor_shapes={**shapes, "extra.weight": ((1,), "float32")})) == "bad_tensors"
     name = next(iter(shapes))
-    assert reason(data, "actgen.weights", Context(tensor_shapes={**shapes, name: (*shapes[name], 1)})) == "bad_shape"
+    shape, dtype = shapes[name]
+    assert reason(data, "actgen.weights", Context(tensor_shapes={**shapes, name: ((*shape, 1), dtype)})) == "bad_tensors"
+    other_dtype = "float64" if dtype == "float32" else "float32"
+    assert reason(data, "actgen.weights", Context(tensor_shapes={**shapes, name: (shape, other_dtype)})) == "bad_tensors"
 
 
 def test_embeddings_must_cover_every_action_once_with_clusters_on_training_actions(bodies):

@@ -71,6 +71,20 @@ def test_rollouts_older_than_the_maximum_lag_are_dropped_and_counted(run, table)
     assert report.lags == [2, 1] and report.rollouts == 2
 
 
+def test_rollouts_left_waiting_are_dropped_once_they_grow_too_stale(run, table):
+    """An update takes a fixed number of rollouts; those left for later updates must still be
+    within the maximum lag when they are trained on, or be dropped and counted."""
+    learner = new_learner(run, table)
+    actor = Actor(run, table)
+    for _ in range(8):
+        assert learner.offer(actor.collect(version=0)[0])
+    lags = []
+    while len(learner.pending) >= 2:
+        lags += learner.update(2).lags
+    assert lags == [0, 0, 1, 1, 2, 2]
+    assert learner.dropped == {"stale": 2} and learner.pending == []
+
+
 def test_updates_count_versions_and_environment_steps(run, table):
     learner = new_learner(run, table)
     first, second = Actor(run, table, "actor-0", seed=0), Actor(run, table, "actor-1", seed=1)
@@ -211,9 +225,11 @@ def test_damaged_checkpoints_are_refused_with_one_line(run, table, tmp_path):
     assert load_checkpoint_state(path, CPU)["version"] == 0
 
 
-def test_published_weights_are_float32_copies_of_every_tensor(run, table):
+def test_published_weights_are_every_tensor_in_its_own_dtype(run, table):
     learner = new_learner(run, table)
     weights = learner.weights()
-    assert weights.keys() == learner.policy.state_dict().keys()
-    assert all(array.dtype == np.float32 for array in weights.values())
+    state = learner.policy.state_dict()
+    assert weights.keys() == state.keys()
+    assert {name: str(array.dtype) for name, array in weights.items()} == {name: str(t.dtype).removeprefix("torch.") for name, t in state.items()}
+    assert weights["obs_norm.mean"].dtype == np.float64  # the normaliser's statistics are not rounded
     assert_same_weights(weights, policy_tensors(learner.policy))

@@ -46,6 +46,8 @@ PATIENCE_SECONDS = 120.0
 EMBEDDER_OUTPUTS = ("datasets", "embedder", "embeddings.npz", "splits.npz", "embedding_quality.json")
 SPEC_KEYS = {"env", "method", "seed", "config", "metric", "env_steps", "wall_s", "best_version", "score", "ci95", "episodes"}
 SPLITS = {"train", "val", "test"}
+UNOBSERVED = ("--no-record", "--no-view")
+"""Runs after the first leave out the recorder and the viewer (tests/test_record*.py cover them)."""
 
 pytestmark = pytest.mark.timeout(2 * RUN_TIMEOUT_SECONDS)
 
@@ -135,7 +137,7 @@ def test_smoke_run_really_ran_its_episodes_and_steps(smoke):
 def test_smoke_run_leaves_no_process_behind_and_logs_every_service(smoke):
     run_dir = smoke["dir"]
     assert processes_mentioning(str(run_dir)) == []
-    assert {log.stem for log in (run_dir / "logs").glob("*.log")} == {"embedder", "learner", "actor-0", "actor-1", "evaluator"}
+    assert {log.stem for log in (run_dir / "logs").glob("*.log")} == {"recorder", "viewer", "embedder", "learner", "actor-0", "actor-1", "evaluator"}
     assert (run_dir / "checkpoints" / "best.safetensors").exists()
 
 
@@ -223,7 +225,7 @@ def sync_run(smoke, tmp_path_factory) -> dict[str, Any]:
     """The smoke preset in sync mode with two actor processes, watched on the bus."""
     run_dir = tmp_path_factory.mktemp("sync") / "gridworld-sync"
     reuse_embeddings(smoke["dir"], run_dir)
-    live = LiveRun(run_dir, "--sync")
+    live = LiveRun(run_dir, "--sync", *UNOBSERVED)
     with live.watched():
         code, output = live.finish()
         live.poll()
@@ -236,7 +238,7 @@ def sync_run(smoke, tmp_path_factory) -> dict[str, Any]:
 def in_process_run(smoke, tmp_path_factory) -> dict[str, Any]:
     run_dir = tmp_path_factory.mktemp("in-process") / "gridworld-in-process"
     reuse_embeddings(smoke["dir"], run_dir)
-    results, _ = launch(run_dir, "--in-process")
+    results, _ = launch(run_dir, "--in-process", *UNOBSERVED)
     return {"dir": run_dir, "results": results}
 
 
@@ -285,7 +287,7 @@ def live_run(smoke, tmp_path_factory) -> dict[str, Any]:
     run_dir = tmp_path_factory.mktemp("live") / "gridworld-live"
     reuse_embeddings(smoke["dir"], run_dir)
     run = load_config("gridworld", "smoke", ["actor.actors=1", *LIVE_OVERRIDES])
-    live = LiveRun(run_dir, "--actors", "1", *(f"--set={override}" for override in LIVE_OVERRIDES))
+    live = LiveRun(run_dir, "--actors", "1", *UNOBSERVED, *(f"--set={override}" for override in LIVE_OVERRIDES))
     seen: dict[str, Any] = {}
     with live.watched() as node:
         wait_until(lambda: live.learner_version() > run.learner.max_policy_lag, "training")
@@ -378,7 +380,7 @@ def test_a_stop_on_the_control_key_ends_every_service(live_run):
 def test_ctrl_c_stops_every_service_and_keeps_the_checkpoint(smoke, tmp_path):
     run_dir = tmp_path / "gridworld-interrupted"
     reuse_embeddings(smoke["dir"], run_dir)
-    live = LiveRun(run_dir, f"--set={LIVE_OVERRIDES[0]}", f"--set={LIVE_OVERRIDES[1]}")
+    live = LiveRun(run_dir, *UNOBSERVED, f"--set={LIVE_OVERRIDES[0]}", f"--set={LIVE_OVERRIDES[1]}")
     with live.watched():
         wait_until(lambda: live.learner_version() >= 1, "training")
         os.killpg(live.process.pid, signal.SIGINT)  # what a terminal does on Ctrl-C
@@ -392,8 +394,8 @@ def test_ctrl_c_stops_every_service_and_keeps_the_checkpoint(smoke, tmp_path):
 def test_sync_and_in_process_runs_built_from_scratch_are_the_same(tmp_path):
     """As above, with each run building its own datasets and embedder (one torch thread each)."""
     threads = "--set=embedding.torch_threads=1"
-    sync, _ = launch(tmp_path / "sync", "--sync", threads)
-    in_process, _ = launch(tmp_path / "in-process", "--in-process", threads)
+    sync, _ = launch(tmp_path / "sync", "--sync", threads, *UNOBSERVED)
+    in_process, _ = launch(tmp_path / "in-process", "--in-process", threads, *UNOBSERVED)
     sync.pop("wall_s"), in_process.pop("wall_s")
     assert sync == in_process
     first, second = final_policy(tmp_path / "sync"), final_policy(tmp_path / "in-process")

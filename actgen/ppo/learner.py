@@ -60,11 +60,14 @@ class PPOLearner:
 
     def offer(self, rollout: Rollout) -> bool:
         """Keep a rollout for the next update, unless it is too stale: whether it was kept."""
-        if self.version - rollout.version > self.run.learner.max_policy_lag:
+        if self._too_stale(rollout):
             self.dropped["stale"] += 1
             return False
         self.pending.append(rollout)
         return True
+
+    def _too_stale(self, rollout: Rollout) -> bool:
+        return self.version - rollout.version > self.run.learner.max_policy_lag
 
     def pending_env_steps(self) -> int:
         return sum(rollout.env_steps for rollout in self.pending)
@@ -87,7 +90,15 @@ class PPOLearner:
         batch_env_steps = sum(rollout.env_steps for rollout in rollouts)
         self.version += 1
         self.env_steps += batch_env_steps
+        self._expire_pending()
         return UpdateReport(self.version, self.env_steps, batch_env_steps, len(rollouts), lags, stats)
+
+    def _expire_pending(self) -> None:
+        """Drop (and count) the rollouts still waiting that the new version has made too stale."""
+        fresh = [rollout for rollout in self.pending if not self._too_stale(rollout)]
+        if len(fresh) < len(self.pending):
+            self.dropped["stale"] += len(self.pending) - len(fresh)
+            self.pending = fresh
 
     @torch.no_grad()
     def _batch(self, rollouts: list[Rollout]) -> Batch:
