@@ -48,6 +48,9 @@ class Context:
     model_id: str | None = None
     tensor_shapes: Mapping[str, tuple[tuple[int, ...], str]] | None = None
     """The (shape, dtype name) of every tensor of the receiver's model."""
+    stop_choice: bool | None = None
+    """Whether a choice one past the set (stop) is valid; None: allowed, not checked."""
+    param_dim: int | None = None
 
 
 @dataclass(frozen=True)
@@ -227,7 +230,10 @@ def _array(name: str, spec: Array, value: Any, dims: dict[str, int]) -> np.ndarr
     if not isinstance(data, bytes) or len(data) != math.prod(shape) * dtype.itemsize:
         raise Rejected("bad_array", f"{name}: {len(data) if isinstance(data, bytes) else '?'} bytes do not fill {shape} {dtype.name}")
     _check_shape(name, spec.shape, shape, dims)
-    array = np.frombuffer(data, dtype=dtype).reshape(shape)
+    try:
+        array = np.frombuffer(data, dtype=dtype).reshape(shape)
+    except ValueError as error:  # more dimensions than numpy allows, or sizes that overflow
+        raise Rejected("bad_shape", f"{name} cannot have shape {shape}: {error}") from None
     if array.size and dtype.kind == "f" and spec.finite and not np.isfinite(array).all():
         raise Rejected("non_finite", f"{name} holds NaN or infinite values")
     if array.size and ((spec.low is not None and array.min() < spec.low) or (spec.high is not None and array.max() > spec.high)):

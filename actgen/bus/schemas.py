@@ -107,8 +107,11 @@ def _check_rollout(body: dict[str, Any], context: Context) -> None:
     sets, set_size = body["set_table"].shape
     if body["set_index"].size and body["set_index"].max() >= sets:
         raise Rejected("out_of_range", "set_index points past set_table")
-    if body["choice"].size and body["choice"].max() > set_size:
-        raise Rejected("unknown_action", f"a choice past the set of {set_size}")
+    choices = set_size if context.stop_choice is False else set_size + 1
+    if body["choice"].size and body["choice"].max() >= choices:
+        raise Rejected("unknown_action", f"a choice past the {choices} choices of a set of {set_size}")
+    if context.param_dim is not None and body["params"].shape[2] != context.param_dim:
+        raise Rejected("bad_shape", f"{body['params'].shape[2]} action parameters, this env's actions have {context.param_dim}")
     if len(body["truncated_obs"]) != int(body["truncated"].sum()):
         raise Rejected("bad_shape", "truncated_obs must hold one observation per truncated step")
     if (body["terminated"] & body["truncated"]).any():
@@ -130,7 +133,7 @@ ROLLOUT = Schema(
         "set_index": Array(("int32",), ("T", "N"), low=0),
         "choice": Array(IDS, ("T", "N"), low=0),
         "params": Array(("float32",), ("T", "N", "P"), low=-1.0, high=1.0),
-        "logp": Array(("float32",), ("T", "N"), high=0.0),
+        "logp": Array(("float32",), ("T", "N")),  # a log-density where actions have parameters: may be > 0
         "reward": Array(("float32",), ("T", "N")),
         "terminated": Array(("bool",), ("T", "N")),
         "truncated": Array(("bool",), ("T", "N")),

@@ -40,6 +40,7 @@ from services.viewer.service import ViewerService
 STOP_GRACE_SECONDS = 15.0
 """How long services get to exit after a stop before they are terminated."""
 POLL_SECONDS = 0.2
+STOPPED = "the run was stopped by a stop on its control key before its final evaluation; run the same command again to resume"
 READY_SECONDS = 120.0
 """How long the recorder and the viewer get to start and subscribe (the run waits for them)."""
 
@@ -107,7 +108,7 @@ class Launcher:
                 self._ready = {name: node.inbox(node.keys.metrics(name, "*"), schemas.METRICS, capacity=4, latest_only=True)
                                for name, _ in self.observers}
                 if self.in_process:
-                    self._run_threads(session, results)
+                    self._run_threads(session, node, results)
                 else:
                     self._run_processes(node, results)
             finally:
@@ -123,6 +124,8 @@ class Launcher:
             self._wait_ready(lambda: self._check_processes(observers))
             services = [self._spawn(name, instance, logs) for name, instance in service_plan(self.run)]
             while not results.exists():
+                if node.check_stop():
+                    raise UserError(STOPPED)
                 self._report()
                 self._check_processes(observers + services)
                 time.sleep(POLL_SECONDS)
@@ -177,7 +180,7 @@ class Launcher:
                 service.process.kill()
                 service.process.wait()
 
-    def _run_threads(self, session, results: Path) -> None:
+    def _run_threads(self, session, launcher: Node, results: Path) -> None:
         torch.set_num_threads(self.run.learner.torch_threads)
         errors: list[BaseException] = []
         observers = self._start_threads(session, self.observers, errors)
@@ -186,6 +189,8 @@ class Launcher:
             self._wait_ready(lambda: self._check_threads(errors))
             services = self._start_threads(session, service_plan(self.run), errors)
             while not results.exists() and not errors:
+                if launcher.check_stop():
+                    raise UserError(STOPPED)
                 self._report()
                 time.sleep(POLL_SECONDS)
         finally:
