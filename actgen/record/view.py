@@ -161,7 +161,7 @@ class RunView:
         stream.set_log_time_enabled(False)  # the times that matter come with the messages
         stream.set_log_tick_enabled(False)
         stream.log("/embedding/by_split", rr.AnnotationContext(SPLIT_CLASSES), static=True)
-        stream.send_blueprint(blueprint(self.actors))
+        self._send_blueprint()
         self._handlers = dict(zip(SHOWN, (self._metrics, self._episode, self._frame, self._embeddings, self._eval)))
 
     def shows(self, topic: str) -> bool:
@@ -184,6 +184,10 @@ class RunView:
             if rows:
                 self._log_episodes(actor, rows)
         self._pending_episodes.clear()
+
+    def _send_blueprint(self) -> None:
+        if self.stream.is_enabled():  # rerun refuses a blueprint on a stream turned off by RERUN=off
+            self.stream.send_blueprint(blueprint(self.actors))
 
     def _at(self, log_time_ns: int, version: int | float | None = None) -> None:
         """Log what follows at this time (and weights version, if it has one)."""
@@ -226,7 +230,7 @@ class RunView:
         self.frames_shown[actor] += 1
         if actor not in self.actors:
             self.actors.append(actor)
-            self.stream.send_blueprint(blueprint(self.actors))
+            self._send_blueprint()
         self._at(log_time_ns, body["version"])
         self.stream.set_time("step", sequence=body["step"])
         action_set, choice = body["action_set"], body["choice"]
