@@ -180,7 +180,6 @@ class RunConfig(Section):
     env: Literal["gridworld", "recommender", "create", "stacking"]
     preset: str
     seed: int = 1
-    method: str = "hvae-utility"
 
     gridworld: GridworldConfig = GridworldConfig()
     recommender: RecommenderConfig = RecommenderConfig()
@@ -196,6 +195,11 @@ class RunConfig(Section):
     evaluator: EvaluatorConfig = EvaluatorConfig()
     bus: BusConfig = BusConfig()
     record: RecordConfig = RecordConfig()
+
+    @property
+    def method(self) -> str:
+        """The method's name in results: the action representation, then the policy."""
+        return f"{self.embedding.method.replace('_', '-')}-utility"
 
     def env_section(self) -> Section:
         return getattr(self, self.env)
