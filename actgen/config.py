@@ -117,6 +117,9 @@ class ActorConfig(Section):
     envs_per_actor: int = 16
     frame_every: int = 256
     """Steps of env 0 between rendered frames sent to the viewer (0: none)."""
+    weights_refetch_seconds: float = 2.0
+    """After this long without newer weights, an actor asks the learner's queryable for its
+    latest ones, so that a publication it missed (crowded out of its inbox) cannot stall the run."""
     torch_threads: int = 1
 
 
@@ -153,6 +156,23 @@ class BusConfig(Section):
     """A zenoh json5 config file (multi-host profiles in deploy/zenoh/); replaces the fields above."""
 
 
+class SupervisionConfig(Section):
+    """How deploy/local.sh keeps a run's service processes alive."""
+
+    max_restarts: int = 5
+    """Restarts of one service allowed within restart_window_seconds; one more and the run fails."""
+    restart_window_seconds: float = 600.0
+    backoff_seconds: float = 1.0
+    """Delay before the first restart; it doubles with each further restart within the window."""
+    backoff_max_seconds: float = 30.0
+    restart_hung: bool = True
+    """Kill and restart a service whose liveliness token expired (it stopped answering for a whole
+    bus.lease_ms) while its process still runs, once the token has stayed away hung_grace_seconds."""
+    hung_grace_seconds: float = 10.0
+    """A busy machine can delay a healthy process's keep-alives past a lease; its session then
+    reconnects and its token comes back within seconds. A hung process's token does not."""
+
+
 class RunConfig(Section):
     env: Literal["gridworld", "recommender", "create", "stacking"]
     preset: str
@@ -172,6 +192,7 @@ class RunConfig(Section):
     learner: LearnerConfig = LearnerConfig()
     evaluator: EvaluatorConfig = EvaluatorConfig()
     bus: BusConfig = BusConfig()
+    supervision: SupervisionConfig = SupervisionConfig()
 
     def env_section(self) -> Section:
         return getattr(self, self.env)

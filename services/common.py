@@ -23,6 +23,10 @@ from actgen.errors import UserError
 from actgen.runs import CONFIG_FILE, run_id_of
 
 
+USER_ERROR_STATUS = 2
+"""The exit status of a service stopped by a UserError: restarting it would not help."""
+
+
 class Service(Protocol):
     def run(self) -> None:
         """The service's loop; returns when it is done or `node.stop_requested`."""
@@ -37,12 +41,15 @@ def service_main(name: str, make: ServiceFactory, threads: Callable[[RunConfig],
     parser.add_argument("--run", required=True, type=Path, metavar="DIR", help="the run directory (holds config.json)")
     parser.add_argument("--instance", default="0", help="this instance's name (actors: actor-0, actor-1, ...)")
     parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT", help="a zenoh endpoint to connect to, such as tcp/127.0.0.1:7447")
+    parser.add_argument("--bus-config", metavar="FILE", help="this process's zenoh json5 profile (deploy/zenoh/: its certificate, the router); replaces the run's bus settings")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format=f"%(asctime)s {name}/{args.instance} %(levelname)s %(message)s")
     try:
         run = load_saved_config(args.run / CONFIG_FILE)
         if args.connect:
             run.bus.connect = args.connect
+        if args.bus_config:
+            run.bus.config_file = args.bus_config
         torch.set_num_threads(threads(run))
         with open_session(run.bus) as session:
             node = Node(session, run_id_of(args.run), name, args.instance)
@@ -54,7 +61,7 @@ def service_main(name: str, make: ServiceFactory, threads: Callable[[RunConfig],
                 node.close()
     except UserError as error:
         print(f"actgen {name}: error: {error}", file=sys.stderr)
-        return 2
+        return USER_ERROR_STATUS
     return 0
 
 
@@ -72,7 +79,46 @@ def fetch_embeddings(node: Node, num_actions: int) -> EmbeddingTable | None:
     return node.wait_for(fetch, "embeddings")
 
 
-def weights_context(model_id: str, tensors: dict[str, np.ndarray], current_version: int | None = None) -> Context:
-    """What a weights message must match: these embeddings and this policy's tensor shapes."""
-    return Context(model_id=model_id, tensor_shapes={name: tuple(array.shape) for name, array in tensors.items()},
-                   current_version=current_version)
+class LearnerWeights:
+    """Tells the run's learner's weights from any others, across learner restarts.
+
+    Versions count within one start of the learner (its incarnation): restarted, it resumes from
+    its checkpoint under a new incarnation, possibly at an older version. A follower takes the
+    incarnation of the first weights it fetches from the learner's queryable, and moves to a new
+    one only after it has seen the learner's liveliness token go and come back, again from the
+    queryable. Published weights of any other incarnation are rejected (`wrong_incarnation`), so a
+    well-formed message with an invented incarnation can neither replace the policy nor end the
+    run. One that copies the current incarnation off the bus cannot be told apart by its content:
+    only the bus's access control (deploy/zenoh/) keeps strangers from publishing weights.
+    """
+
+    def __init__(self, node: Node, model_id: str, tensors: dict[str, np.ndarray]):
+        self.node = node
+        self.model_id = model_id
+        self.tensor_shapes = {name: tuple(array.shape) for name, array in tensors.items()}
+        self.incarnation: str | None = None
+        self._learner = node.watch("learner")
+
+    def context(self, current_version: int | None = None) -> Context:
+        """What a published weights message must match: these embeddings, this policy's tensor
+        shapes, the current incarnation and (if given) at least `current_version`."""
+        return Context(model_id=self.model_id, tensor_shapes=self.tensor_shapes, current_version=current_version, incarnation=self.incarnation)
+
+    def fetch(self) -> dict | None:
+        """The learner's latest weights from its queryable (None if it serves none yet); their
+        incarnation becomes the current one."""
+        body = self.node.fetch_latest(self.node.keys.weights, schemas.WEIGHTS, Context(model_id=self.model_id, tensor_shapes=self.tensor_shapes))
+        if body is not None:
+            self.incarnation = body["incarnation"]
+            self._learner.departed.clear()
+        return body
+
+    def learner_gone(self) -> bool:
+        """Whether the learner's token went away and has not come back."""
+        self._learner.poll()
+        return bool(self._learner.departed) and not self._learner.alive
+
+    def learner_restarted(self) -> bool:
+        """Whether the learner's token went away and came back since the last `fetch`."""
+        self._learner.poll()
+        return bool(self._learner.departed) and bool(self._learner.alive)

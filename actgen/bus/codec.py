@@ -47,6 +47,10 @@ class Context:
     current_version: int | None = None
     model_id: str | None = None
     tensor_shapes: Mapping[str, tuple[int, ...]] | None = None
+    incarnation: str | None = None
+    """The learner start whose weights and rollouts are current (a restart gets a new one)."""
+    rollout_shape: tuple[int, int] | None = None
+    """(steps, envs) of every rollout: anything else is a partial rollout."""
 
 
 @dataclass(frozen=True)
@@ -119,7 +123,7 @@ def decode(payload: bytes | bytearray | memoryview, schema: Schema, context: Con
         raise Rejected("malformed", "not an actgen message map")
     if message["schema"] != schema.name:
         raise Rejected("wrong_schema", f"{message['schema']!r} where {schema.name!r} was expected")
-    if message["version"] != schema.version:
+    if type(message["version"]) is not int or message["version"] != schema.version:  # True == 1 in Python
         raise Rejected("wrong_version", f"{schema.name} version {message['version']!r}, this actgen reads {schema.version}")
     body = message["body"]
     if not isinstance(body, dict):
@@ -151,6 +155,9 @@ class RejectionCounter:
         if now - self._last_logged.get(rejected.reason, -math.inf) >= 1.0:
             self._last_logged[rejected.reason] = now
             log.warning("%s dropped a message on %s: %s (%d so far)", self.service, key, rejected, self.counts[rejected.reason])
+
+    def total(self) -> int:
+        return sum(self.counts.values())
 
     def metrics(self) -> dict[str, float]:
         return {f"rejected/{reason}": float(count) for reason, count in sorted(self.counts.items())}
@@ -219,6 +226,8 @@ def _array(name: str, spec: Array, value: Any, dims: dict[str, int]) -> np.ndarr
         raise Rejected("bad_dtype", f"{name} has dtype {value['dtype']!r}") from None
     if dtype.name not in spec.dtypes or dtype.hasobject:
         raise Rejected("bad_dtype", f"{name} is {dtype.name}, expected one of {spec.dtypes}")
+    if dtype != dtype.newbyteorder("="):
+        raise Rejected("bad_dtype", f"{name} is {value['dtype']!r}: arrays travel in this machine's byte order")
     shape = value["shape"]
     if not isinstance(shape, list) or not all(isinstance(size, int) and not isinstance(size, bool) and size >= 0 for size in shape):
         raise Rejected("bad_shape", f"{name} has shape {shape!r}")

@@ -7,6 +7,7 @@ rejections are counted by reason and published with the service's metrics.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -20,6 +21,8 @@ from actgen.bus.keys import Keys
 
 POLL_SECONDS = 0.002
 """How long a waiting loop sleeps between looks at its channels."""
+REJECTIONS_EVERY_SECONDS = 1.0
+"""At most this often, a waiting service publishes rejection counts that grew."""
 
 
 class Node:
@@ -34,6 +37,9 @@ class Node:
         self._servers: list[LatestServer] = []
         self._control = self.inbox(self.keys.control, schemas.CONTROL)
         self.stop_requested = False
+        self.finish_requested = False
+        self._published_rejections = 0
+        self._rejections_published_at = -math.inf
 
     def publisher(self, key: str, reliable: bool = False) -> zenoh.Publisher:
         """A publisher; `reliable` ones block under congestion instead of dropping (rollouts)."""
@@ -76,9 +82,13 @@ class Node:
         return None
 
     def check_stop(self) -> bool:
-        """Whether a stop was requested on the control key (or by `request_stop`)."""
-        if self._control.drain():
-            self.stop_requested = True
+        """Whether a stop was requested on the control key (or by `request_stop`); a `finish`
+        there sets `finish_requested` (the learner ends training with the weights it has)."""
+        for _, body in self._control.drain():
+            if body["command"] == "finish":
+                self.finish_requested = True
+            else:
+                self.stop_requested = True
         return self.stop_requested
 
     def request_stop(self) -> None:
@@ -88,6 +98,14 @@ class Node:
         body = {"service": self.service, "instance": self.instance, "step": step, "time": time.time(),
                 "values": {**values, **self.rejections.metrics()}}
         self._metrics.put(encode(schemas.METRICS, body))
+        self._published_rejections = self.rejections.total()
+
+    def publish_new_rejections(self, step: int) -> None:
+        """Publish the rejection counts if they grew since the last metrics (for loops that wait)."""
+        now = time.monotonic()
+        if self.rejections.total() != self._published_rejections and now - self._rejections_published_at >= REJECTIONS_EVERY_SECONDS:
+            self._rejections_published_at = now
+            self.publish_metrics(step, {})
 
     def watch(self, service: str) -> Liveliness:
         """The live instances of `service`, from their liveliness tokens."""
@@ -116,6 +134,8 @@ class Inbox:
                 break
             key = str(sample.key_expr)
             try:
+                if len(sample.payload) > self.schema.max_bytes:  # refused before it is copied
+                    raise Rejected("oversized", f"{len(sample.payload)} bytes > {self.schema.max_bytes}")
                 messages.append((key, decode(sample.payload.to_bytes(), self.schema, context)))
             except Rejected as rejected:
                 self.node.rejections.add(rejected, key)

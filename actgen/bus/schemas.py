@@ -67,9 +67,16 @@ EMBEDDINGS = Schema(
 )
 
 
+def _check_incarnation(what: str, body: dict[str, Any], context: Context) -> None:
+    """Versions count within one learner start: another start's message is not comparable."""
+    if context.incarnation is not None and body["incarnation"] != context.incarnation:
+        raise Rejected("wrong_incarnation", f"{what} of learner start {body['incarnation']!r}, the current one is {context.incarnation!r}")
+
+
 def _check_weights(body: dict[str, Any], context: Context) -> None:
     if context.model_id is not None and body["model_id"] != context.model_id:
         raise Rejected("wrong_model", f"weights for embeddings {body['model_id']}, these are {context.model_id}")
+    _check_incarnation("weights", body, context)
     if context.current_version is not None and body["version"] < context.current_version:
         raise Rejected("stale_version", f"version {body['version']} older than {context.current_version}")
     if context.tensor_shapes is not None:
@@ -83,8 +90,9 @@ def _check_weights(body: dict[str, Any], context: Context) -> None:
 
 WEIGHTS = Schema(
     name="actgen.weights",
-    version=1,
+    version=2,
     fields={
+        "incarnation": NAME,
         "version": VERSION,
         "model_id": NAME,
         "env_steps": COUNT,
@@ -98,16 +106,19 @@ WEIGHTS = Schema(
 
 
 def _check_rollout(body: dict[str, Any], context: Context) -> None:
+    _check_incarnation("rollout", body, context)
     if context.current_version is not None and body["version"] > context.current_version:
         raise Rejected("future_version", f"rollout of version {body['version']}, the learner is at {context.current_version}")
     if context.model_id is not None and body["model_id"] != context.model_id:
         raise Rejected("wrong_model", f"rollout made with embeddings {body['model_id']}, these are {context.model_id}")
+    if context.rollout_shape is not None and body["choice"].shape != context.rollout_shape:
+        raise Rejected("partial_rollout", f"{list(body['choice'].shape)} steps x envs, rollouts here are {list(context.rollout_shape)}")
     _check_ids("set_table", body["set_table"], context)
     _check_observations(body, context, "obs", "last_obs", "truncated_obs")
     sets, set_size = body["set_table"].shape
     if body["set_index"].size and body["set_index"].max() >= sets:
         raise Rejected("out_of_range", "set_index points past set_table")
-    if body["choice"].size and body["choice"].max() > set_size:
+    if body["choice"].size and body["choice"].max() >= set_size:
         raise Rejected("unknown_action", f"a choice past the set of {set_size}")
     if len(body["truncated_obs"]) != int(body["truncated"].sum()):
         raise Rejected("bad_shape", "truncated_obs must hold one observation per truncated step")
@@ -117,10 +128,11 @@ def _check_rollout(body: dict[str, Any], context: Context) -> None:
 
 ROLLOUT = Schema(
     name="actgen.rollout",
-    version=1,
+    version=2,
     fields={
         "actor": NAME,
         "sequence": COUNT,
+        "incarnation": NAME,
         "version": VERSION,
         "model_id": NAME,
         "obs": Array(OBSERVATION_DTYPES, ("T", "N", WILDCARD)),
@@ -216,7 +228,7 @@ EVAL = Schema(
 CONTROL = Schema(
     name="actgen.control",
     version=1,
-    fields={"command": Scalar(str, choices=("stop",)), "reason": Scalar(str, max_length=1024)},
+    fields={"command": Scalar(str, choices=("stop", "finish")), "reason": Scalar(str, max_length=1024)},
     max_bytes=64 * 1024,
 )
 

@@ -20,6 +20,7 @@ from actgen.ppo.rollout import Rollout
 from actgen.ppo.update import Batch, linear_lr, ppo_update
 
 CHECKPOINT_FORMAT = "actgen-learner-checkpoint-1"
+CHECKPOINT_KEYS = frozenset({"format", "version", "env_steps", "policy", "optimizer", "generator", "reward_scaler", "dropped"})
 
 
 @dataclass
@@ -138,10 +139,14 @@ class PPOLearner:
 
     def load_checkpoint(self, path: Path) -> None:
         state = load_checkpoint_state(path, self.device)
-        self.policy.load_state_dict(state["policy"])
-        self.optimizer.load_state_dict(state["optimizer"])
-        self.generator.set_state(state["generator"].cpu())
-        self.reward_scaler.load_state_dict(state["reward_scaler"])
+        try:
+            self.policy.load_state_dict(state["policy"])
+            self.optimizer.load_state_dict(state["optimizer"])
+            self.generator.set_state(state["generator"].cpu())
+            self.reward_scaler.load_state_dict(state["reward_scaler"])
+        except (KeyError, RuntimeError, TypeError, ValueError) as error:  # what torch raises for state of another model
+            detail = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+            raise UserError(f"checkpoint {path} does not fit this run's policy ({detail}); delete it to start over") from None
         self.version = int(state["version"])
         self.env_steps = int(state["env_steps"])
         self.dropped = Counter(state["dropped"])
@@ -157,4 +162,7 @@ def load_checkpoint_state(path: Path, device: torch.device) -> dict:
         raise UserError(f"corrupt or truncated checkpoint {path} ({type(error).__name__}); delete it to start over") from None
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
         raise UserError(f"{path} is not an actgen learner checkpoint")
+    missing = sorted(CHECKPOINT_KEYS - state.keys())
+    if missing:
+        raise UserError(f"checkpoint {path} lacks {', '.join(missing)}; delete it to start over")
     return state

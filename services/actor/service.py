@@ -19,7 +19,7 @@ from actgen.envs.vector import EpisodeSummary
 from actgen.policy.agent import Agent
 from actgen.policy.build import make_policy, policy_embeddings
 from actgen.ppo.rollout import RolloutCollector
-from services.common import fetch_embeddings, weights_context
+from services.common import LearnerWeights, fetch_embeddings
 
 
 def actor_seed(run_seed: int, instance: str) -> int:
@@ -43,10 +43,10 @@ class ActorService:
         seed = actor_seed(run.seed, self.instance)
         self.agent = Agent(make_policy(run, self.env, table.dim), policy_embeddings(run, table), resolve_device("cpu"), seed)
         self.model_id = table.model_id
-        self.tensors = {name: tensor.numpy() for name, tensor in self.agent.policy.state_dict().items()}
+        self.learner = LearnerWeights(node, self.model_id, {name: tensor.numpy() for name, tensor in self.agent.policy.state_dict().items()})
         self.weights = node.inbox(node.keys.weights, schemas.WEIGHTS, capacity=2, latest_only=True)
         self.version, self.final, self.latency = -1, False, 0.0
-        latest = node.wait_for(lambda: node.fetch_latest(node.keys.weights, schemas.WEIGHTS, weights_context(self.model_id, self.tensors)), "weights")
+        latest = node.wait_for(self.learner.fetch, "weights")
         if latest is None:
             return
         self._adopt(latest)
@@ -59,18 +59,21 @@ class ActorService:
         episodes = node.publisher(node.keys.episodes(self.instance))
         self.frames = node.publisher(node.keys.frames(self.instance))
         self.steps_taken = 0
-        collected_version = -1
+        self.collected_version = -1
         started, steps = time.perf_counter(), 0
         while not node.check_stop():
-            self._pick_up_weights()
+            if not self._pick_up_weights(ask=time.monotonic() - self.adopted_at > self.run_config.actor.weights_refetch_seconds):
+                node.publish_new_rejections(collector.sequence)
+                time.sleep(POLL_SECONDS)
+                continue
             if self.final:
                 break
-            if self.run_config.learner.sync and self.version <= collected_version:
+            if self.run_config.learner.sync and self.version <= self.collected_version:
                 time.sleep(POLL_SECONDS)
                 continue
             rollout, finished = collector.collect(self._act, self.version, self.model_id)
-            collected_version = rollout.version
-            rollouts.put(encode(schemas.ROLLOUT, rollout.to_body()))
+            self.collected_version = rollout.version
+            rollouts.put(encode(schemas.ROLLOUT, {**rollout.to_body(), "incarnation": self.learner.incarnation}))
             for episode in finished:
                 episodes.put(encode(schemas.EPISODE, self._episode_body(episode)))
             steps += rollout.env_steps
@@ -84,12 +87,31 @@ class ActorService:
         self.steps_taken += 1
         return choice, params, log_prob
 
-    def _pick_up_weights(self) -> None:
-        for _, body in self.weights.drain(weights_context(self.model_id, self.tensors, current_version=self.version)):
+    def _pick_up_weights(self, ask: bool) -> bool:
+        """Take newer weights if there are any, also from the learner's queryable if `ask`; False
+        while the learner is gone or restarting (a rollout collected now would belong to a learner
+        start that no longer exists)."""
+        if self.learner.learner_gone():
+            return False
+        offered = []
+        if ask:
+            self.adopted_at = time.monotonic()
+        if ask or self.learner.learner_restarted():
+            previous = self.learner.incarnation
+            latest = self.learner.fetch()
+            if latest is None:
+                return False
+            if latest["incarnation"] != previous:
+                self.version = self.collected_version = -1
+            offered.append(latest)
+        offered += [body for _, body in self.weights.drain(self.learner.context(current_version=self.version))]
+        for body in offered:
             if body["version"] > self.version:
                 self._adopt(body)
+        return True
 
     def _adopt(self, body: dict) -> None:
+        self.adopted_at = time.monotonic()
         self.agent.load_weights(body["tensors"])
         self.version = body["version"]
         self.final = body["final"]

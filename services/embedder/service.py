@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import time
 from pathlib import Path
 
@@ -9,8 +10,10 @@ from actgen.bus import schemas
 from actgen.bus.codec import encode
 from actgen.bus.node import POLL_SECONDS, Node
 from actgen.config import RunConfig
-from actgen.embedding.pipeline import build_embeddings
+from actgen.embedding.pipeline import EMBEDDINGS_FILE, build_embeddings
 from actgen.embedding.table import EmbeddingTable
+
+log = logging.getLogger("actgen.embedder")
 
 
 def embeddings_body(table: EmbeddingTable, env: str) -> dict:
@@ -23,11 +26,15 @@ class EmbedderService:
         self.node, self.run_config, self.run_dir = node, run, run_dir
 
     def run(self) -> None:
+        started = time.time()
         table = build_embeddings(self.run_config, self.run_dir, progress=False)
+        saved = self.run_dir / EMBEDDINGS_FILE
+        log.info("embeddings %s (model %s)", "built" if saved.stat().st_mtime >= started else f"loaded from {saved}", table.model_id)
         payload = encode(schemas.EMBEDDINGS, embeddings_body(table, self.run_config.env))
         server = self.node.serve_latest(self.node.keys.embeddings)
         server.update(payload)
         self.node.publisher(self.node.keys.embeddings, reliable=True).put(payload)
         self.node.publish_metrics(0, {"actions": float(len(table.ids)), "dim": float(table.dim)})
         while not self.node.check_stop():
+            self.node.publish_new_rejections(0)
             time.sleep(POLL_SECONDS * 50)

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import safetensors.numpy
+from safetensors import safe_open
 
 from actgen.bus import schemas
 from actgen.bus.codec import encode
@@ -16,9 +17,9 @@ from actgen.config import RunConfig
 from actgen.envs.suite import get_suite
 from actgen.fileio import atomic_write_bytes, atomic_write_json
 from actgen.policy.evaluate import EvalResult, SplitEvaluator
-from actgen.runs import BEST_WEIGHTS
+from actgen.runs import BEST_WEIGHTS, load_policy_weights
 from actgen.splits import SPLIT_NAMES
-from services.common import fetch_embeddings, weights_context
+from services.common import LearnerWeights, fetch_embeddings
 
 RESULTS_FILE = "results.json"
 FINAL_ORDER = ("test", "val", "train")
@@ -35,17 +36,20 @@ class EvaluatorService:
         if table is None:
             return
         self.evaluate = SplitEvaluator(run, table)
-        self.model_id = table.model_id
-        self.tensors = self.evaluate.policy_tensors()
-        self.best: tuple[float, int, dict] | None = None
+        self.learner = LearnerWeights(node, table.model_id, self.evaluate.policy_tensors())
+        self.best = self._saved_best()
+        self.evaluated = -1 if self.best is None else self.best[1]
         weights = node.inbox(node.keys.weights, schemas.WEIGHTS, capacity=256)
-        due: list[dict] = []
-        self.evaluated = -1
+        latest = node.wait_for(self.learner.fetch, "weights")
+        due = [] if latest is None else [latest]
         while not node.check_stop():
-            for _, body in weights.drain(weights_context(self.model_id, self.tensors)):
-                if body["final"] or body["version"] % run.evaluator.every_versions == 0:
-                    due.append(body)
+            if self.learner.learner_restarted() and (latest := self.learner.fetch()) is not None:
+                due.append(latest)
+            for _, body in weights.drain(self.learner.context()):
+                due.append(body)
+            due = [body for body in due if body["final"] or body["version"] % run.evaluator.every_versions == 0]
             if not due:
+                node.publish_new_rejections(self.evaluated)
                 time.sleep(POLL_SECONDS * 10)
                 continue
             body = due.pop(0)
@@ -62,7 +66,17 @@ class EvaluatorService:
         if self.best is None or result.score > self.best[0]:
             tensors = {name: np.array(array) for name, array in weights["tensors"].items()}
             self.best = (result.score, weights["version"], tensors)
-            atomic_write_bytes(self.run_dir / BEST_WEIGHTS, safetensors.numpy.save(tensors, metadata={"version": str(weights["version"])}))
+            metadata = {"version": str(weights["version"]), "score": repr(result.score)}
+            atomic_write_bytes(self.run_dir / BEST_WEIGHTS, safetensors.numpy.save(tensors, metadata=metadata))
+
+    def _saved_best(self) -> tuple[float, int, dict] | None:
+        """The best validated weights of an earlier start of this evaluator, so a restart keeps them."""
+        if not (self.run_dir / BEST_WEIGHTS).exists():
+            return None
+        version, tensors = load_policy_weights(self.run_dir, "best")
+        with safe_open(self.run_dir / BEST_WEIGHTS, framework="numpy") as saved:
+            score = saved.metadata().get("score")
+        return None if score is None else (float(score), version, tensors)
 
     def _final(self, env_steps: int) -> None:
         _, version, tensors = self.best

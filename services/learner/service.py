@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import logging
+import secrets
 import time
 from pathlib import Path
 
@@ -21,11 +23,18 @@ from actgen.ppo.rollout import Rollout
 from actgen.runs import LEARNER_CHECKPOINT
 from services.common import fetch_embeddings
 
+log = logging.getLogger("actgen.learner")
 
 class LearnerService:
     def __init__(self, node: Node, run: RunConfig, run_dir: Path, instance: str):
         self.node, self.run_config, self.run_dir = node, run, run_dir
         self.checkpoint = run_dir / LEARNER_CHECKPOINT
+        self.incarnation = secrets.token_hex(8)
+        self.finished_early = False
+        self.backlog: list[Rollout] = []
+        """Rollouts received and not yet in a batch."""
+        self.producers: set[str] = set()
+        """Actors that have delivered a rollout this start (sync mode waits for those alive)."""
 
     def run(self) -> None:
         suite = get_suite(self.run_config.env)
@@ -39,6 +48,10 @@ class LearnerService:
         self.learner = PPOLearner(policy, torch.from_numpy(policy_embeddings(self.run_config, table)), self.run_config, resolve_device(self.run_config.ppo.device))
         if self.checkpoint.exists():
             self.learner.load_checkpoint(self.checkpoint)
+            log.info("learner start %s: resumed from %s at version %d, %d env steps", self.incarnation, self.checkpoint,
+                     self.learner.version, self.learner.env_steps)
+        else:
+            log.info("learner start %s: from scratch", self.incarnation)
         self.model_id = table.model_id
         self.weights_publisher = self.node.publisher(self.node.keys.weights, reliable=True)
         self.weights_server = self.node.serve_latest(self.node.keys.weights)
@@ -51,28 +64,63 @@ class LearnerService:
         started, started_steps = time.perf_counter(), self.learner.env_steps
         while not self.node.check_stop():
             for _, body in rollouts.drain(self._rollout_context()):
-                self.learner.offer(Rollout.from_body(body))
+                self.producers.add(body["actor"])
+                self.backlog.append(Rollout.from_body(body))
+            self._offer_backlog()
             alive = actors.poll()
-            if self.learner.finished or not self._batch_ready(actors):
+            if self.node.finish_requested and not self.finished_early and not self.learner.finished:
+                self._finish_early()
+            if self._finished() or not self._batch_ready(actors):
+                self.node.publish_new_rejections(self.learner.version)
                 time.sleep(POLL_SECONDS)
                 continue
             update_started = time.perf_counter()
             report = self.learner.update()
             update_seconds = time.perf_counter() - update_started
-            if report.version % self.run_config.learner.checkpoint_every == 0 or self.learner.finished:
+            if report.version % self.run_config.learner.checkpoint_every == 0 or self._finished():
                 self.learner.save_checkpoint(self.checkpoint)
             self._publish_weights()
             consumed = report.env_steps - started_steps
             self._publish_metrics(report, consumed / (time.perf_counter() - started), update_seconds, len(alive))
 
+    def _offer_backlog(self) -> None:
+        """Fill the next batch from the rollouts received, the freshest first. Asynchronous
+        batches hold `rollouts_per_update` rollouts (one per actor by default) however many came
+        in during the last update, so that a slow learner's batches, and with them its updates,
+        cannot grow without bound; rollouts left waiting become stale and are dropped."""
+        self.backlog.sort(key=lambda rollout: rollout.version)
+        while self.backlog and (self.run_config.learner.sync or len(self.learner.pending) < self._batch_rollouts()):
+            self.learner.offer(self.backlog.pop())
+        waiting = []
+        for rollout in self.backlog:
+            if self.learner.version - rollout.version <= self.run_config.learner.max_policy_lag:
+                waiting.append(rollout)
+            else:
+                self.learner.offer(rollout)  # refused, and counted as stale
+        self.backlog = waiting
+
+    def _batch_rollouts(self) -> int:
+        return self.run_config.learner.rollouts_per_update or self.run_config.actor.actors
+
+    def _finished(self) -> bool:
+        return self.learner.finished or self.finished_early
+
+    def _finish_early(self) -> None:
+        """End training with the current weights (a `finish` on the control key)."""
+        log.info("finishing early at version %d, %d env steps, as asked on the control key", self.learner.version, self.learner.env_steps)
+        self.finished_early = True
+        self.learner.save_checkpoint(self.checkpoint)
+        self._publish_weights()
+
     def _batch_ready(self, actors: Liveliness) -> bool:
         if self.run_config.learner.sync:
-            # Every configured actor, less those that have gone and not come back.
+            # Every configured actor, less those that have gone and not come back; a token of an
+            # actor that has never delivered a rollout (a stranger's, say) is not waited for.
             current = {rollout.actor for rollout in self.learner.pending if rollout.version == self.learner.version}
-            expected = self.run_config.actor.actors - len(set(actors.departed) - actors.alive)
-            return bool(actors.alive) and actors.alive <= current and len(current) >= expected
-        wanted = self.run_config.learner.rollouts_per_update or self.run_config.actor.actors
-        return len(self.learner.pending) >= wanted
+            expected = self.run_config.actor.actors - len((set(actors.departed) - actors.alive) & self.producers)
+            waited_for = actors.alive & self.producers
+            return bool(waited_for | current) and waited_for <= current and len(current) >= expected
+        return len(self.learner.pending) >= self._batch_rollouts()
 
     def _rollout_context(self) -> Context:
         return Context(
@@ -81,11 +129,13 @@ class LearnerService:
             observation_dtype=self.observation.dtype.name,
             current_version=self.learner.version,
             model_id=self.model_id,
+            incarnation=self.incarnation,
+            rollout_shape=(self.run_config.ppo.rollout_steps, self.run_config.actor.envs_per_actor),
         )
 
     def _publish_weights(self) -> None:
-        body = {"version": self.learner.version, "model_id": self.model_id, "env_steps": self.learner.env_steps,
-                "final": self.learner.finished, "published_at": time.time(), "tensors": self.learner.weights()}
+        body = {"incarnation": self.incarnation, "version": self.learner.version, "model_id": self.model_id, "env_steps": self.learner.env_steps,
+                "final": self._finished(), "published_at": time.time(), "tensors": self.learner.weights()}
         payload = encode(schemas.WEIGHTS, body)
         self.weights_server.update(payload)
         self.weights_publisher.put(payload)
