@@ -1,4 +1,8 @@
-"""`deploy/local.sh [--env gridworld] [--preset local] [--actors 2] [--run DIR] [--sync] [--in-process]`."""
+"""`deploy/local.sh [--env gridworld] [--preset local] [--actors 2] [--run DIR] [--sync] [--in-process]`.
+
+Exit status: 0 when the run finished (results.json written), 1 when it failed (a service kept
+dying), 2 on a user error (a bad flag, config or file), 130 when interrupted.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +14,7 @@ from actgen.config import load_config
 from actgen.errors import UserError
 from actgen.runs import prepare_run_dir
 from services.launch.launcher import Launcher, results_table
+from services.launch.supervise import RunFailed
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -39,6 +44,9 @@ def main(argv: list[str] | None = None) -> int:
     except UserError as error:
         print(f"actgen: error: {error}", file=sys.stderr)
         return 2
+    except RunFailed as error:
+        print(f"actgen: run failed: {error}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print("actgen: interrupted; every service was stopped (run the same command again to resume)", file=sys.stderr)
         return 130

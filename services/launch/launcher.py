@@ -24,11 +24,11 @@ from actgen.bus.codec import encode
 from actgen.bus.node import Node
 from actgen.bus.session import open_session
 from actgen.config import BusConfig, RunConfig
-from actgen.errors import UserError
 from actgen.runs import run_id_of
 from services.actor.service import ActorService
 from services.embedder.service import EmbedderService
 from services.evaluator.service import RESULTS_FILE, EvaluatorService
+from services.launch.supervise import RunFailed, ServiceProcess, Supervisor
 from services.learner.service import LearnerService
 
 STOP_GRACE_SECONDS = 15.0
@@ -39,18 +39,6 @@ SERVICE_CLASSES = {"embedder": EmbedderService, "learner": LearnerService, "acto
 
 
 @dataclass
-class ServiceProcess:
-    name: str
-    instance: str
-    process: subprocess.Popen
-    log: Path
-
-    @property
-    def label(self) -> str:
-        return self.name if self.name != "actor" else self.instance
-
-
-@dataclass
 class Progress:
     """What the launcher hears on the bus: the learner's latest metrics and validation scores."""
 
@@ -58,10 +46,26 @@ class Progress:
     validations: list[tuple[int, float]] = field(default_factory=list)
 
 
+def say(message: str) -> None:
+    print(f"actgen: {message}", flush=True)
+
+
+def check_control(node: Node) -> None:
+    """Read the control key (an unread inbox would fill up and hold back the router's session);
+    RunFailed when someone asked the run to stop."""
+    if node.check_stop():
+        raise RunFailed("a stop was asked for on the bus's control key; run the same command again to resume")
+
+
 def free_loopback_port() -> int:
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         return probe.getsockname()[1]
+
+
+def router_bus(endpoint: str, lease_ms: int) -> BusConfig:
+    """The launcher's router: listening on `endpoint` (loopback) alone, no multicast scouting."""
+    return BusConfig(mode="router", listen=[endpoint], connect=[], multicast_scouting=False, lease_ms=lease_ms)
 
 
 def service_plan(run: RunConfig) -> list[tuple[str, str]]:
@@ -84,8 +88,8 @@ class Launcher:
         """Run to the end; the contents of results.json."""
         results = self.run_dir / RESULTS_FILE
         results.unlink(missing_ok=True)
-        router = BusConfig(mode="router", listen=[self.endpoint], connect=[], multicast_scouting=False, lease_ms=self.run.bus.lease_ms)
-        with open_session(router) as session:
+        with open_session(router_bus(self.endpoint, self.run.bus.lease_ms)) as session:
+            say(f"bus router at {self.endpoint}, run id {self.run_id}")
             node = Node(session, self.run_id, "launcher", "0")
             try:
                 self._follow_progress(node)
@@ -100,17 +104,18 @@ class Launcher:
     def _run_processes(self, node: Node, results: Path) -> None:
         logs = self.run_dir / "logs"
         logs.mkdir(exist_ok=True)
-        services = [self._spawn(name, instance, logs) for name, instance in service_plan(self.run)]
+        supervisor = Supervisor(self.run.supervision, node, lambda name, instance: self._spawn(name, instance, logs), say)
         try:
+            supervisor.start(service_plan(self.run))
             while not results.exists():
                 self._report()
-                for service in services:
-                    code = service.process.poll()
-                    if code is not None and code != 0:
-                        raise UserError(f"{service.label} exited with status {code}; see {service.log}")
+                supervisor.check()
                 time.sleep(POLL_SECONDS)
+                check_control(self._node)
         finally:
-            self._stop(node, services)
+            self._stop(node, supervisor.services)
+        if supervisor.restart_counts():
+            say("restarts during the run: " + ", ".join(f"{label} {count}" for label, count in supervisor.restart_counts().items()))
 
     def _spawn(self, name: str, instance: str, logs: Path) -> ServiceProcess:
         log = logs / f"{name if name != 'actor' else instance}.log"
@@ -148,6 +153,7 @@ class Launcher:
             while not results.exists() and not errors:
                 self._report()
                 time.sleep(POLL_SECONDS)
+                check_control(self._node)
         finally:
             for node in nodes:
                 node.request_stop()
@@ -166,6 +172,7 @@ class Launcher:
             errors.append(error)
 
     def _follow_progress(self, node: Node) -> None:
+        self._node = node
         self._metrics = node.inbox(node.keys.metrics("learner", "*"), schemas.METRICS, capacity=64, latest_only=True)
         self._evals = node.inbox(node.keys.eval("val"), schemas.EVAL, capacity=256)
         self._last_report = 0.0
@@ -175,6 +182,7 @@ class Launcher:
             self.progress.learner = body["values"] | {"version": float(body["step"])}
         for _, body in self._evals.drain():
             self.progress.validations.append((body["version"], body["score"]))
+        self._node.publish_new_rejections(int(self.progress.learner.get("version", 0)))
         now = time.monotonic()
         if self.quiet or now - self._last_report < 10.0 or not self.progress.learner:
             return
