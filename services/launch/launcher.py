@@ -111,7 +111,7 @@ class Launcher:
                 self._report()
                 supervisor.check()
                 time.sleep(POLL_SECONDS)
-                check_control(self._node)
+                check_control(node)
         finally:
             self._stop(node, supervisor.services)
         if supervisor.restart_counts():

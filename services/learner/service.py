@@ -25,6 +25,7 @@ from services.common import fetch_embeddings
 
 log = logging.getLogger("actgen.learner")
 
+
 class LearnerService:
     def __init__(self, node: Node, run: RunConfig, run_dir: Path, instance: str):
         self.node, self.run_config, self.run_dir = node, run, run_dir

@@ -1,0 +1,162 @@
+"""Publishes hostile messages on every topic of a running actgen run, and reports what it sent.
+
+    python tools/fuzz_bus.py --connect tcp/127.0.0.1:PORT --run-id RUN [--seed 0] [--report FILE]
+
+It joins the run's bus like any service, takes the learner's latest weights and the embedder's
+embeddings from their queryables and one actor rollout from the wire, turns each of these (and
+valid bodies of the small messages) into hostile variants (`actgen.bus.fuzz`), and publishes them
+reliably (congestion control BLOCK, so none is dropped on the way). It also holds liveliness
+tokens of an actor and a learner that do not exist, and drops them at the end. The report (JSON)
+gives, per topic, the messages sent by kind and the rejection reasons receivers must count, and
+per service what it did count (the growth of the rejection counts in its metrics, read once they
+have stopped changing; a service's counts from before the fuzzer joined are taken as zero).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import zenoh
+
+from actgen.bus import schemas
+from actgen.bus.codec import Rejected, decode
+from actgen.bus.fuzz import companion_bodies, hostile_messages
+from actgen.bus.node import POLL_SECONDS, Node
+from actgen.bus.session import open_session
+from actgen.config import BusConfig
+from actgen.errors import UserError
+from actgen.fileio import atomic_write_json
+
+GHOSTS = ("actor", "learner")
+"""Services the fuzzer pretends to be an instance of, through a liveliness token."""
+GHOST_INSTANCE = "fuzz-ghost"
+
+
+def sniff_rollout(node: Node, timeout: float) -> dict:
+    """The first valid rollout an actor publishes."""
+    subscriber = node.session.declare_subscriber(node.keys.rollouts(), zenoh.handlers.FifoChannel(16))
+    deadline = time.monotonic() + timeout
+    try:
+        while time.monotonic() < deadline:
+            sample = subscriber.try_recv()
+            if sample is None:
+                time.sleep(POLL_SECONDS)
+                continue
+            try:
+                return decode(sample.payload.to_bytes(), schemas.ROLLOUT)
+            except Rejected:
+                continue
+    finally:
+        subscriber.undeclare()
+    raise UserError(f"no rollout on {node.keys.rollouts()} within {timeout:.0f} s: is the run going?")
+
+
+def targets(node: Node, timeout: float) -> dict[str, tuple[schemas.Schema, dict]]:
+    """A valid body of every topic, by topic, from what the run serves and sends."""
+    weights = node.wait_for(lambda: node.fetch_latest(node.keys.weights, schemas.WEIGHTS), "weights", timeout)
+    embeddings = node.wait_for(lambda: node.fetch_latest(node.keys.embeddings, schemas.EMBEDDINGS), "embeddings", timeout)
+    rollout = sniff_rollout(node, timeout)
+    return {"weights": (schemas.WEIGHTS, weights), "embeddings": (schemas.EMBEDDINGS, embeddings),
+            "rollouts/fuzzer": (schemas.ROLLOUT, rollout), **companion_bodies(rollout)}
+
+
+class RejectionWatch:
+    """The rejection counts each service last published in its metrics, by reason."""
+
+    def __init__(self, node: Node):
+        self.subscriber = node.session.declare_subscriber(node.keys.metrics(), zenoh.handlers.FifoChannel(65536))
+        self.counts: dict[str, dict[str, int]] = {}
+
+    def poll(self) -> dict[str, dict[str, int]]:
+        while (sample := self.subscriber.try_recv()) is not None:
+            try:
+                body = decode(sample.payload.to_bytes(), schemas.METRICS)
+            except Rejected:  # our own hostile metrics
+                continue
+            counts = {key.removeprefix("rejected/"): int(value) for key, value in body["values"].items() if key.startswith("rejected/")}
+            self.counts[f"{body['service']}/{body['instance']}"] = counts
+        return {service: dict(counts) for service, counts in self.counts.items()}
+
+    def settle(self, quiet_seconds: float, timeout: float) -> dict[str, dict[str, int]]:
+        """The counts once none has changed for `quiet_seconds` (or `timeout` passed)."""
+        deadline, last, quiet_since = time.monotonic() + timeout, self.poll(), time.monotonic()
+        while time.monotonic() < deadline and time.monotonic() - quiet_since < quiet_seconds:
+            time.sleep(POLL_SECONDS * 50)
+            current = self.poll()
+            if current != last:
+                last, quiet_since = current, time.monotonic()
+        return last
+
+
+def counted_since(before: dict[str, dict[str, int]], after: dict[str, dict[str, int]]) -> dict[str, dict[str, int]]:
+    """Rejections by service and reason that were counted between two looks."""
+    grown = {}
+    for service, counts in after.items():
+        delta = {reason: count - before.get(service, {}).get(reason, 0) for reason, count in counts.items()}
+        if any(delta.values()):
+            grown[service] = {reason: count for reason, count in sorted(delta.items()) if count}
+    return dict(sorted(grown.items()))
+
+
+def fuzz(node: Node, seed: int, timeout: float, oversized_limit: int | None, quiet_seconds: float) -> dict:
+    rng = np.random.default_rng(seed)
+    watch = RejectionWatch(node)
+    ghosts = [node.session.liveliness().declare_token(node.keys.alive(service, GHOST_INSTANCE)) for service in GHOSTS]
+    report = {"sent": {}, "expected": {}}
+    found = targets(node, timeout)
+    before = watch.settle(quiet_seconds, timeout)
+    for topic, (schema, body) in found.items():
+        publisher = node.session.declare_publisher(f"{node.keys.root}/{topic}", congestion_control=zenoh.CongestionControl.BLOCK,
+                                                   reliability=zenoh.Reliability.RELIABLE)
+        messages = hostile_messages(schema, body, rng, oversized_limit)
+        for message in messages:
+            publisher.put(message.payload)
+        publisher.undeclare()
+        report["sent"][topic] = dict(Counter(message.kind for message in messages))
+        report["expected"][topic] = dict(Counter(message.reason for message in messages))
+    for ghost in ghosts:
+        ghost.undeclare()
+    report["ghost_tokens"] = [node.keys.alive(service, GHOST_INSTANCE) for service in GHOSTS]
+    report["counted"] = counted_since(before, watch.settle(quiet_seconds, timeout))
+    return report
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python tools/fuzz_bus.py", description="Publish hostile messages on every topic of a run.")
+    parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT", help="the run's router, such as tcp/127.0.0.1:7447")
+    parser.add_argument("--bus-config", metavar="FILE", help="a zenoh json5 profile instead of --connect")
+    parser.add_argument("--run-id", required=True)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--timeout", type=float, default=120.0, help="seconds to wait for the run's weights, embeddings and a rollout")
+    parser.add_argument("--report", type=Path, help="also write the report here")
+    parser.add_argument("--quiet-seconds", type=float, default=3.0,
+                        help="the services' rejection counts are read once none has changed for this long")
+    parser.add_argument("--oversized-limit-mib", type=float, metavar="MIB",
+                        help="send no oversized message bigger than this (weights may be 512 MiB: a test's run need not move them)")
+    args = parser.parse_args(argv)
+    oversized_limit = None if args.oversized_limit_mib is None else int(args.oversized_limit_mib * 2**20)
+    bus = BusConfig(mode="client", connect=args.connect, listen=[], config_file=args.bus_config)
+    try:
+        with open_session(bus) as session:
+            node = Node(session, args.run_id, "fuzzer", "0")
+            try:
+                report = fuzz(node, args.seed, args.timeout, oversized_limit, args.quiet_seconds)
+            finally:
+                node.close()
+    except (UserError, TimeoutError) as error:
+        print(f"fuzz_bus: error: {error}", file=sys.stderr)
+        return 2
+    if args.report:
+        atomic_write_json(args.report, report)
+    print(json.dumps(report, indent=2))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
