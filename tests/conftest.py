@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from actgen.envs.gridworld.dynamics import RIVER_INDICES, SIZE
+from bus_run import shared_run  # noqa: F401  (one distributed run, shared by test_faults.py and test_fuzz.py)
 
 
 @pytest.fixture(scope="session")
