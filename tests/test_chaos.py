@@ -62,7 +62,7 @@ def training_seconds(run: RunUnderTest) -> float:
 def chaos(run: RunUnderTest, rng: np.random.Generator) -> dict:
     """Kill a random actor every minute and the learner once, once half the env steps are done."""
     kills = {"learner": 0, **{actor: 0 for actor in ACTORS}}
-    rejected_by_start = []
+    rejected_by_start, load = [], []
     total = None
     next_kill = time.monotonic() + KILL_EVERY_SECONDS
     while run.launcher.poll() is None:
@@ -78,9 +78,10 @@ def chaos(run: RunUnderTest, rng: np.random.Generator) -> dict:
             os.kill(run.pid("actor", actor), signal.SIGKILL)
             kills[actor] += 1
             next_kill += KILL_EVERY_SECONDS
+            load.append(os.getloadavg()[0])
         time.sleep(0.5)
     rejected_by_start.append(run.rejected("learner"))
-    return {"kills": kills, "learner_rejections_by_start": rejected_by_start}
+    return {"kills": kills, "learner_rejections_by_start": rejected_by_start, "mean_load_1min": round(float(np.mean(load or [0])), 1)}
 
 
 def summary(results: dict) -> dict:
@@ -94,7 +95,7 @@ def test_training_survives_chaos_within_the_clean_spread(tmp_path):
     for seed in seeds():
         clean = RunUnderTest(tmp_path / f"clean-s{seed}", (*CHAOS_OVERRIDES, f"seed={seed}"))
         try:
-            report["clean"][seed] = summary(complete(clean)) | {"training_s": round(training_seconds(clean))}
+            report["clean"][seed] = summary(complete(clean)) | {"training_s": round(training_seconds(clean)), "load_1min_at_end": os.getloadavg()[0]}
         finally:
             clean.close()
         print(f"clean seed {seed}: {report['clean'][seed]}", flush=True)
