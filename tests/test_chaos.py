@@ -90,6 +90,7 @@ def summary(results: dict) -> dict:
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(4 * RUN_SECONDS)
 def test_training_survives_chaos_within_the_clean_spread(tmp_path):
     report = {"overrides": CHAOS_OVERRIDES, "clean": {}, "started": time.strftime("%Y-%m-%d %H:%M:%S")}
     for seed in seeds():
