@@ -112,6 +112,15 @@ class RunUnderTest:
                 continue
             self.history.setdefault((body["service"], body["instance"]), []).append(body["values"] | {"step": float(body["step"])})
 
+    def seen(self, service: str, instance: str = "0") -> int:
+        """How many metrics messages of a service have arrived so far."""
+        self.collect()
+        return len(self.history.get((service, instance), []))
+
+    def since(self, service: str, instance: str, start: int) -> list[dict[str, float]]:
+        """The metrics of a service from its `start`-th message on."""
+        return self.history.get((service, instance), [])[start:]
+
     def latest(self, service: str, instance: str = "0") -> dict[str, float]:
         """The latest metrics of one service (empty before it published any)."""
         return (self.history.get((service, instance)) or [{}])[-1]

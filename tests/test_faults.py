@@ -29,28 +29,19 @@ ROLLOUT_ENV_STEPS = 64 * 4
 """Steps in one rollout of the smoke preset: 64 steps of 4 envs."""
 
 
-def entries_since(run, service: str, instance: str, start: int) -> list[dict]:
-    return run.history.get((service, instance), [])[start:]
-
-
-def count(run, service: str, instance: str = "0") -> int:
-    run.collect()
-    return len(run.history.get((service, instance), []))
-
-
 def fault_an_actor(run, actor: str, signum: int, notice: str) -> tuple[int, dict]:
     """Send `signum` to an actor, then wait for the launcher's `notice`, for an update the learner
     made with the other actor alone, and for the actor's restart and its first rollout after it:
     (the learner's version at the fault, the metrics of that rollout)."""
-    learner_seen, printed = count(run, "learner"), len(run.output())
+    learner_seen, printed = run.seen("learner"), len(run.output())
     version = run.learner_version()
     os.kill(run.pid("actor", actor), signum)
     run.wait_for(lambda: notice in run.output()[printed:], f"the launcher's notice that {notice}")
-    run.wait_for(lambda: any(e["live_actors"] == 1 and e["step"] > version for e in entries_since(run, "learner", "0", learner_seen)),
+    run.wait_for(lambda: any(e["live_actors"] == 1 and e["step"] > version for e in run.since("learner", "0", learner_seen)),
                  "an update with one live actor")
     run.wait_for(lambda: f"{actor} restarted" in run.output()[printed:], f"{actor}'s restart")
-    actor_seen = count(run, "actor", actor)
-    rejoined = run.wait_for(lambda: entries_since(run, "actor", actor, actor_seen), f"a rollout of the restarted {actor}")
+    actor_seen = run.seen("actor", actor)
+    rejoined = run.wait_for(lambda: run.since("actor", actor, actor_seen), f"a rollout of the restarted {actor}")
     return version, rejoined[0]
 
 
@@ -100,16 +91,16 @@ def test_learner_killed_resumes_from_its_checkpoint_and_the_actors_follow(shared
     version_at_kill = run.learner_version()
     os.kill(run.pid("learner"), signal.SIGKILL)
     run.wait_for(lambda: "learner restarted" in run.output(), "the learner's restart")
-    learner_seen = count(run, "learner")
-    actors_seen = {actor: count(run, "actor", actor) for actor in ("actor-0", "actor-1")}
+    learner_seen = run.seen("learner")
+    actors_seen = {actor: run.seen("actor", actor) for actor in ("actor-0", "actor-1")}
     log = run.run_dir / "logs" / "learner.log"
     resumed = run.wait_for(lambda: re.search(r"resumed from .* at version (\d+), (\d+) env steps", log.read_text()), "the resume line")
     version, env_steps = int(resumed.group(1)), int(resumed.group(2))
     assert version >= version_at_kill >= 1  # checkpointed at every version, before its weights went out
-    first = run.wait_for(lambda: entries_since(run, "learner", "0", learner_seen), "an update of the new learner start")[0]
+    first = run.wait_for(lambda: run.since("learner", "0", learner_seen), "an update of the new learner start")[0]
     assert first["step"] == version + 1 and first["env_steps"] > env_steps
     for actor, seen in actors_seen.items():
-        run.wait_for(lambda: any(e["version"] > version for e in entries_since(run, "actor", actor, seen)), f"{actor} on the new start's weights")
+        run.wait_for(lambda: any(e["version"] > version for e in run.since("actor", actor, seen)), f"{actor} on the new start's weights")
     # All the new start refused: rollouts collected under the old one.
     assert set(run.rejected("learner")) <= {"wrong_incarnation"}
 

@@ -25,7 +25,7 @@ import numpy as np
 import zenoh
 
 from actgen.bus import schemas
-from actgen.bus.codec import Rejected, decode
+from actgen.bus.codec import Rejected, Schema, decode
 from actgen.bus.fuzz import companion_bodies, hostile_messages
 from actgen.bus.node import POLL_SECONDS, Node
 from actgen.bus.session import open_session
@@ -57,7 +57,7 @@ def sniff_rollout(node: Node, timeout: float) -> dict:
     raise UserError(f"no rollout on {node.keys.rollouts()} within {timeout:.0f} s: is the run going?")
 
 
-def targets(node: Node, timeout: float) -> dict[str, tuple[schemas.Schema, dict]]:
+def targets(node: Node, timeout: float) -> dict[str, tuple[Schema, dict]]:
     """A valid body of every topic, by topic, from what the run serves and sends."""
     weights = node.wait_for(lambda: node.fetch_latest(node.keys.weights, schemas.WEIGHTS), "weights", timeout)
     embeddings = node.wait_for(lambda: node.fetch_latest(node.keys.embeddings, schemas.EMBEDDINGS), "embeddings", timeout)
