@@ -14,7 +14,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import ValidationError
+from pydantic import Field, NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt, ValidationError
 
 from actgen.envs.create.config import CreateConfig
 from actgen.envs.gridworld.config import GridworldConfig
@@ -46,12 +46,6 @@ class EmbeddingConfig(Section):
     samples_per_action: int = 672
     """Samples S drawn (without replacement) from an action's dataset per training item."""
     lr: float = 1e-3
-    lr_final_fraction: float = 1.0
-    """The learning rate decays linearly over the epochs to lr * lr_final_fraction (1: constant,
-    as in the paper's code, which trains for 10,000 epochs; short CPU runs settle better with decay)."""
-    kl_warmup_epochs: int = 0
-    """The KL terms' weight rises linearly from 0 to 1 over these first epochs (0: no warm-up),
-    so that the decoder learns to use the latents before they are pulled to the prior."""
     grad_clamp: float = 0.5
     """Gradients are clamped elementwise to [-grad_clamp, grad_clamp]."""
     ema_decay: float = 0.0
@@ -117,7 +111,11 @@ class ActorConfig(Section):
     envs_per_actor: int = 16
     frame_every: int = 256
     """Steps of env 0 between rendered frames sent to the viewer (0: none)."""
-    weights_refetch_seconds: float = 2.0
+    rollouts_per_version: int = 2
+    """An actor collects at most this many rollouts with one weights version, then waits for newer
+    weights: collection overlaps the learner's update without running ahead into rollouts the
+    learner would drop as stale (sync mode: one)."""
+    weights_refetch_seconds: PositiveFloat = 2.0
     """After this long without newer weights, an actor asks the learner's queryable for its
     latest ones, so that a publication it missed (crowded out of its inbox) cannot stall the run."""
     torch_threads: int = 1
@@ -156,21 +154,48 @@ class BusConfig(Section):
     """A zenoh json5 config file (multi-host profiles in deploy/zenoh/); replaces the fields above."""
 
 
+class RecordConfig(Section):
+    """The recorder (every message of the run to MCAP) and the viewer (a live rerun recording)."""
+
+    segment_mb: PositiveFloat = 256.0
+    """An MCAP file is finished and the next one started once it holds this much."""
+    chunk_kb: PositiveInt = 1024
+    """Messages are compressed in chunks of this size; a crash loses at most the open chunk."""
+    flush_seconds: PositiveFloat = 10.0
+    """The open chunk is written at least this often, so a crash also loses at most this much time."""
+    compression: Literal["zstd", "lz4", "none"] = "zstd"
+    queue: PositiveInt = 4096
+    """Messages the recorder's and the viewer's subscribers hold before the bus waits for them."""
+    linger_seconds: NonNegativeFloat = 10.0
+    """After a stop on the bus, how long the recorder and the viewer wait for the other services
+    to leave (so that they still get their last messages)."""
+    rerun_url: str | None = None
+    """A running rerun viewer to stream to, such as rerun+http://127.0.0.1:9876/proxy."""
+    spawn_viewer: bool = True
+    """Start a rerun viewer (on 127.0.0.1) when there is a display and no rerun_url."""
+    viewer_port: int = Field(9876, ge=1, le=65535)
+    """Where the viewer started by spawn_viewer listens (on 127.0.0.1)."""
+    frames_per_second: NonNegativeFloat = 4.0
+    """At most this many frames of each actor go into the rerun recording (all are in the MCAP)."""
+
+
 class SupervisionConfig(Section):
     """How deploy/local.sh keeps a run's service processes alive."""
 
-    max_restarts: int = 5
+    max_restarts: NonNegativeInt = 5
     """Restarts of one service allowed within restart_window_seconds; one more and the run fails."""
-    restart_window_seconds: float = 600.0
-    backoff_seconds: float = 1.0
+    restart_window_seconds: PositiveFloat = 600.0
+    backoff_seconds: NonNegativeFloat = 1.0
     """Delay before the first restart; it doubles with each further restart within the window."""
-    backoff_max_seconds: float = 30.0
+    backoff_max_seconds: NonNegativeFloat = 30.0
     restart_hung: bool = True
     """Kill and restart a service whose liveliness token expired (it stopped answering for a whole
-    bus.lease_ms) while its process still runs, once the token has stayed away hung_grace_seconds."""
-    hung_grace_seconds: float = 10.0
-    """A busy machine can delay a healthy process's keep-alives past a lease; its session then
-    reconnects and its token comes back within seconds. A hung process's token does not."""
+    bus.lease_ms) while its process still runs, once the token has stayed away absence_grace_seconds."""
+    absence_grace_seconds: NonNegativeFloat = 10.0
+    """How long a liveliness token may stay away before its process counts as hung or gone: the
+    launcher then kills and restarts the service, and services stop when the launcher's token has
+    been away this long. A busy machine can delay a healthy process's keep-alives past a lease;
+    its session reconnects and its token comes back within seconds. A hung process's does not."""
 
 
 class RunConfig(Section):
@@ -192,6 +217,7 @@ class RunConfig(Section):
     learner: LearnerConfig = LearnerConfig()
     evaluator: EvaluatorConfig = EvaluatorConfig()
     bus: BusConfig = BusConfig()
+    record: RecordConfig = RecordConfig()
     supervision: SupervisionConfig = SupervisionConfig()
 
     def env_section(self) -> Section:

@@ -53,6 +53,7 @@ def service_main(name: str, make: ServiceFactory, threads: Callable[[RunConfig],
         torch.set_num_threads(threads(run))
         with open_session(run.bus) as session:
             node = Node(session, run_id_of(args.run), name, args.instance)
+            node.stop_with("launcher", run.supervision.absence_grace_seconds)
             for signum in (signal.SIGTERM, signal.SIGINT):
                 signal.signal(signum, lambda *_: node.request_stop())
             try:
@@ -95,13 +96,13 @@ class LearnerWeights:
     def __init__(self, node: Node, model_id: str, tensors: dict[str, np.ndarray]):
         self.node = node
         self.model_id = model_id
-        self.tensor_shapes = {name: tuple(array.shape) for name, array in tensors.items()}
+        self.tensor_shapes = {name: (tuple(array.shape), array.dtype.name) for name, array in tensors.items()}
         self.incarnation: str | None = None
         self._learner = node.watch("learner")
 
     def context(self, current_version: int | None = None) -> Context:
         """What a published weights message must match: these embeddings, this policy's tensor
-        shapes, the current incarnation and (if given) at least `current_version`."""
+        shapes and dtypes, the current incarnation and (if given) at least `current_version`."""
         return Context(model_id=self.model_id, tensor_shapes=self.tensor_shapes, current_version=current_version, incarnation=self.incarnation)
 
     def fetch(self) -> dict | None:

@@ -37,7 +37,7 @@ SHARED_RUN_OVERRIDES = (
     "learner.checkpoint_every=1",
     "bus.lease_ms=1000",  # a stopped process loses its liveliness token after a second
     "supervision.backoff_seconds=0.5",
-    "supervision.hung_grace_seconds=3",
+    "supervision.absence_grace_seconds=3",
     "evaluator.every_versions=1000000",
 )
 

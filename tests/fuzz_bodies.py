@@ -12,7 +12,7 @@ INCARNATION = "learner-start-a"
 MODEL_ID = "model-a"
 NUM_ACTIONS = 20
 STEPS, ENVS, SETS, SET_SIZE, PARAMS, OBS = 4, 2, 3, 4, 2, 5
-TENSORS = {"utility.weight": (2, 3), "utility.bias": (3,)}
+TENSORS = {"utility.weight": ((2, 3), "float32"), "utility.bias": ((3,), "float32")}
 
 
 def rollout_body() -> dict:
@@ -38,7 +38,7 @@ def rollout_body() -> dict:
 
 def weights_body() -> dict:
     return {"incarnation": INCARNATION, "version": 3, "model_id": MODEL_ID, "env_steps": 96, "final": False, "published_at": 1.0,
-            "tensors": {name: np.full(shape, 0.5, np.float32) for name, shape in TENSORS.items()}}
+            "tensors": {name: np.full(shape, 0.5, dtype) for name, (shape, dtype) in TENSORS.items()}}
 
 
 def embeddings_body() -> dict:

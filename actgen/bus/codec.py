@@ -46,7 +46,8 @@ class Context:
     observation_dtype: str | None = None
     current_version: int | None = None
     model_id: str | None = None
-    tensor_shapes: Mapping[str, tuple[int, ...]] | None = None
+    tensor_shapes: Mapping[str, tuple[tuple[int, ...], str]] | None = None
+    """The (shape, dtype name) of every tensor of the receiver's model."""
     incarnation: str | None = None
     """The learner start whose weights and rollouts are current (a restart gets a new one)."""
     rollout_shape: tuple[int, int] | None = None
@@ -77,7 +78,7 @@ class Array:
 class ArrayMap:
     """A map from names to float arrays (a model's tensors)."""
 
-    dtypes: tuple[str, ...] = ("float32",)
+    dtypes: tuple[str, ...] = ("float32", "float64")
     max_items: int = 1024
 
 

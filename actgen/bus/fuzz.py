@@ -189,7 +189,7 @@ def _weights_mutations(wire: Wire) -> list[tuple[str, str, Mutation]]:
     return [
         ("future_version_forged_start", "wrong_incarnation", lambda w: w["body"].update(future)),
         ("final_forged_start", "wrong_incarnation", lambda w: w["body"].update(incarnation=FORGED_INCARNATION, final=True)),
-        ("tensor_wrong_shape", "bad_shape", lambda w: w["body"]["tensors"].update({first: array_payload(np.zeros(3, np.float32))})),
+        ("tensor_wrong_shape", "bad_tensors", lambda w: w["body"]["tensors"].update({first: array_payload(np.zeros(3, np.float32))})),
         ("tensor_unknown_name", "bad_tensors", lambda w: w["body"]["tensors"].update(injected=array_payload(np.zeros(1, np.float32)))),
     ]
 

@@ -36,6 +36,7 @@ class Node:
         self._metrics = session.declare_publisher(self.keys.metrics(service, instance))
         self._servers: list[LatestServer] = []
         self._control = self.inbox(self.keys.control, schemas.CONTROL)
+        self._supervisor: Liveliness | None = None
         self.stop_requested = False
         self.finish_requested = False
         self._published_rejections = 0
@@ -82,14 +83,35 @@ class Node:
         return None
 
     def check_stop(self) -> bool:
-        """Whether a stop was requested on the control key (or by `request_stop`); a `finish`
-        there sets `finish_requested` (the learner ends training with the weights it has)."""
+        """Whether a stop was requested on the control key, by `request_stop`, or by the
+        supervisor's staying away; a `finish` on the control key sets `finish_requested` (the
+        learner ends training with the weights it has)."""
         for _, body in self._control.drain():
             if body["command"] == "finish":
                 self.finish_requested = True
             else:
                 self.stop_requested = True
+        if self._supervisor is not None and self._supervisor_gone():
+            self.stop_requested = True
         return self.stop_requested
+
+    def stop_with(self, service: str, grace_seconds: float = 0.0) -> None:
+        """Stop once every instance of `service` that was seen has been gone for `grace_seconds`:
+        a service started by a launcher ends with it, even if the launcher was killed without a
+        word. The grace lets a token come back that expired because a busy machine delayed its
+        keep-alives (its session reconnects within seconds)."""
+        self._supervisor = self.watch(service)
+        self._supervisor_grace = grace_seconds
+        self._supervisor_missing_since: float | None = None
+
+    def _supervisor_gone(self) -> bool:
+        if self._supervisor.poll() or not self._supervisor.departed:
+            self._supervisor_missing_since = None
+            return False
+        now = time.monotonic()
+        if self._supervisor_missing_since is None:
+            self._supervisor_missing_since = now
+        return now - self._supervisor_missing_since >= self._supervisor_grace
 
     def request_stop(self) -> None:
         self.stop_requested = True

@@ -70,10 +70,12 @@ class PPOLearner:
     def pending_env_steps(self) -> int:
         return sum(rollout.env_steps for rollout in self.pending)
 
-    def update(self) -> UpdateReport:
-        """One PPO update on every pending rollout; the version advances by one."""
-        rollouts = sorted(self.pending, key=lambda r: (r.actor, r.sequence))
-        self.pending = []
+    def update(self, rollouts: int | None = None) -> UpdateReport:
+        """One PPO update on the first `rollouts` pending rollouts in arrival order (all of them by
+        default); the version advances by one."""
+        taken = self.pending[:rollouts]
+        self.pending = self.pending[len(taken) :]
+        rollouts = sorted(taken, key=lambda r: (r.actor, r.sequence))
         batch = self._batch(rollouts)
         for group in self.optimizer.param_groups:
             group["lr"] = linear_lr(self.config, self.env_steps)
@@ -119,8 +121,8 @@ class PPOLearner:
         return torch.from_numpy(np.array(array)).to(self.device)
 
     def weights(self) -> dict[str, np.ndarray]:
-        """The policy's tensors (parameters and normaliser statistics) as float32 arrays."""
-        return {name: tensor.detach().cpu().to(torch.float32).numpy() for name, tensor in self.policy.state_dict().items()}
+        """The policy's tensors: float32 parameters and float64 normaliser statistics."""
+        return {name: tensor.detach().cpu().numpy() for name, tensor in self.policy.state_dict().items()}
 
     def save_checkpoint(self, path: Path) -> None:
         state = {

@@ -59,7 +59,8 @@ class ActorService:
         episodes = node.publisher(node.keys.episodes(self.instance))
         self.frames = node.publisher(node.keys.frames(self.instance))
         self.steps_taken = 0
-        self.collected_version = -1
+        per_version = 1 if self.run_config.learner.sync else self.run_config.actor.rollouts_per_version
+        self.collected_version, collected = -1, 0
         started, steps = time.perf_counter(), 0
         while not node.check_stop():
             if not self._pick_up_weights(ask=time.monotonic() - self.adopted_at > self.run_config.actor.weights_refetch_seconds):
@@ -68,10 +69,11 @@ class ActorService:
                 continue
             if self.final:
                 break
-            if self.run_config.learner.sync and self.version <= self.collected_version:
+            if self.version == self.collected_version and collected >= per_version:
                 time.sleep(POLL_SECONDS)
                 continue
             rollout, finished = collector.collect(self._act, self.version, self.model_id)
+            collected = collected + 1 if rollout.version == self.collected_version else 1
             self.collected_version = rollout.version
             rollouts.put(encode(schemas.ROLLOUT, {**rollout.to_body(), "incarnation": self.learner.incarnation}))
             for episode in finished:

@@ -100,7 +100,7 @@ class Supervisor:
             return
         if service.missing_since is None:
             service.missing_since = now
-        elif now - service.missing_since >= self.config.hung_grace_seconds:
+        elif now - service.missing_since >= self.config.absence_grace_seconds:
             self.say(f"{service.label} stopped answering (its liveliness token expired {now - service.missing_since:.0f} s ago, "
                      "the process still runs); killing it")
             service.process.kill()

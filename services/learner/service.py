@@ -32,8 +32,6 @@ class LearnerService:
         self.checkpoint = run_dir / LEARNER_CHECKPOINT
         self.incarnation = secrets.token_hex(8)
         self.finished_early = False
-        self.backlog: list[Rollout] = []
-        """Rollouts received and not yet in a batch."""
         self.producers: set[str] = set()
         """Actors that have delivered a rollout this start (sync mode waits for those alive)."""
 
@@ -66,8 +64,7 @@ class LearnerService:
         while not self.node.check_stop():
             for _, body in rollouts.drain(self._rollout_context()):
                 self.producers.add(body["actor"])
-                self.backlog.append(Rollout.from_body(body))
-            self._offer_backlog()
+                self.learner.offer(Rollout.from_body(body))
             alive = actors.poll()
             if self.node.finish_requested and not self.finished_early and not self.learner.finished:
                 self._finish_early()
@@ -76,32 +73,13 @@ class LearnerService:
                 time.sleep(POLL_SECONDS)
                 continue
             update_started = time.perf_counter()
-            report = self.learner.update()
+            report = self.learner.update(self._batch_rollouts())
             update_seconds = time.perf_counter() - update_started
             if report.version % self.run_config.learner.checkpoint_every == 0 or self._finished():
                 self.learner.save_checkpoint(self.checkpoint)
             self._publish_weights()
             consumed = report.env_steps - started_steps
             self._publish_metrics(report, consumed / (time.perf_counter() - started), update_seconds, len(alive))
-
-    def _offer_backlog(self) -> None:
-        """Fill the next batch from the rollouts received, the freshest first. Asynchronous
-        batches hold `rollouts_per_update` rollouts (one per actor by default) however many came
-        in during the last update, so that a slow learner's batches, and with them its updates,
-        cannot grow without bound; rollouts left waiting become stale and are dropped."""
-        self.backlog.sort(key=lambda rollout: rollout.version)
-        while self.backlog and (self.run_config.learner.sync or len(self.learner.pending) < self._batch_rollouts()):
-            self.learner.offer(self.backlog.pop())
-        waiting = []
-        for rollout in self.backlog:
-            if self.learner.version - rollout.version <= self.run_config.learner.max_policy_lag:
-                waiting.append(rollout)
-            else:
-                self.learner.offer(rollout)  # refused, and counted as stale
-        self.backlog = waiting
-
-    def _batch_rollouts(self) -> int:
-        return self.run_config.learner.rollouts_per_update or self.run_config.actor.actors
 
     def _finished(self) -> bool:
         return self.learner.finished or self.finished_early
@@ -122,6 +100,12 @@ class LearnerService:
             waited_for = actors.alive & self.producers
             return bool(waited_for | current) and waited_for <= current and len(current) >= expected
         return len(self.learner.pending) >= self._batch_rollouts()
+
+    def _batch_rollouts(self) -> int | None:
+        """Rollouts per update: a fixed number, or (in sync mode) all those of the current version."""
+        if self.run_config.learner.sync:
+            return None
+        return self.run_config.learner.rollouts_per_update or self.run_config.actor.actors
 
     def _rollout_context(self) -> Context:
         return Context(
