@@ -179,10 +179,11 @@ def test_a_read_only_run_directory_is_one_clear_error(mounted):
 
 def test_an_in_process_run_on_a_full_disk_stops_with_one_line_not_a_thread_traceback(mounted):
     """The config fits, the embeddings do not: the embedder's thread hits the full disk, and the
-    launcher stops every service and prints one line."""
+    launcher stops every service and prints one line. (No viewer: rerun's own file writer reports a full
+    disk on stderr in its own words.)"""
     full = mounted("size=48k")
     done = subprocess.run([sys.executable, "-m", "services.launch", "--preset", "smoke", "--in-process", "--run", str(full / "run"),
-                           "--set", "embedding.method=ground_truth"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+                           "--set", "embedding.method=ground_truth", "--no-record", "--no-view"], cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert done.returncode == 2, done.stdout + done.stderr
     assert "Traceback" not in done.stderr and "Exception in thread" not in done.stderr
     assert [line for line in done.stderr.splitlines() if line.startswith("actgen: error:")] == done.stderr.strip().splitlines()[-1:]

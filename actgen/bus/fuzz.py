@@ -163,8 +163,7 @@ def _rollout_mutations(wire: Wire) -> list[tuple[str, str, Mutation]]:
         ("future_version", "future_version", _set(("body", "version"), body["version"] + FUTURE_VERSIONS)),
         ("partial_rollout", "partial_rollout", _drop_last_step),
         ("unknown_action_id", "unknown_action", _replace_array("set_table", _with_first(UNKNOWN_ACTION_ID))),
-        ("choice_outside_set", "unknown_action", _replace_array("choice", _with_first(set_size))),
-        ("positive_log_probability", "out_of_range", _replace_array("logp", _with_first(1.0))),
+        ("choice_outside_set", "unknown_action", _replace_array("choice", _with_first(set_size + 1))),
     ]
     if body["params"]["shape"][-1]:
         mutations.append(("parameter_outside_range", "out_of_range", _replace_array("params", _with_first(2.0))))

@@ -32,6 +32,9 @@ class EvaluatorService:
 
     def run(self) -> None:
         run, node = self.run_config, self.node
+        # Subscribed before anything else, so that no version due for validation (version 0
+        # included) is published before this evaluator listens.
+        weights = node.inbox(node.keys.weights, schemas.WEIGHTS, capacity=256)
         table = fetch_embeddings(node, get_suite(run.env).num_actions)
         if table is None:
             return
@@ -39,7 +42,6 @@ class EvaluatorService:
         self.learner = LearnerWeights(node, table.model_id, self.evaluate.policy_tensors())
         self.best = self._saved_best()
         self.evaluated = -1 if self.best is None else self.best[1]
-        weights = node.inbox(node.keys.weights, schemas.WEIGHTS, capacity=256)
         latest = node.wait_for(self.learner.fetch, "weights")
         due = [] if latest is None else [latest]
         while not node.check_stop():

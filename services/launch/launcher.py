@@ -33,7 +33,7 @@ from actgen.runs import run_id_of
 from services.actor.service import ActorService
 from services.embedder.service import EmbedderService
 from services.evaluator.service import RESULTS_FILE, EvaluatorService
-from services.launch.supervise import RunFailed, ServiceProcess, Supervisor
+from services.launch.supervise import RunFailed, ServiceProcess, Supervisor, describe_exit, last_line
 from services.learner.service import LearnerService
 from services.recorder.service import RecorderService
 from services.viewer.service import ViewerService
@@ -41,6 +41,7 @@ from services.viewer.service import ViewerService
 STOP_GRACE_SECONDS = 15.0
 """How long services get to exit after a stop before they are terminated."""
 POLL_SECONDS = 0.2
+STOPPED = "the run was stopped by a stop on its control key before its final evaluation; run the same command again to resume"
 READY_SECONDS = 120.0
 """How long the recorder and the viewer get to start and subscribe (the run waits for them)."""
 
@@ -62,9 +63,9 @@ def say(message: str) -> None:
 
 def check_control(node: Node) -> None:
     """Read the control key (an unread inbox would fill up and hold back the router's session);
-    RunFailed when someone asked the run to stop."""
+    a UserError when someone asked the run to stop."""
     if node.check_stop():
-        raise RunFailed("a stop was asked for on the bus's control key; run the same command again to resume")
+        raise UserError(STOPPED)
 
 
 def free_loopback_port() -> int:
@@ -112,7 +113,7 @@ class Launcher:
                 self._ready = {name: node.inbox(node.keys.metrics(name, "*"), schemas.METRICS, capacity=4, latest_only=True)
                                for name, _ in self.observers}
                 if self.in_process:
-                    self._run_threads(session, results)
+                    self._run_threads(session, node, results)
                 else:
                     self._run_processes(node, results)
             finally:
@@ -139,11 +140,13 @@ class Launcher:
             say("restarts during the run: " + ", ".join(f"{label} {count}" for label, count in supervisor.restart_counts().items()))
 
     @staticmethod
-    def _check_processes(services: list[ServiceProcess]) -> None:
-        for service in services:
-            code = service.process.poll()
+    def _check_processes(observers: list[ServiceProcess]) -> None:
+        """Observers are not restarted: one that dies fails the run, as a supervised service
+        that is done for does."""
+        for observer in observers:
+            code = observer.process.poll()
             if code is not None and code != 0:
-                raise UserError(f"{service.label} exited with status {code}; see {service.log}")
+                raise RunFailed(f"{observer.label} stopped ({describe_exit(code)}): {last_line(observer.log)}")
 
     def _wait_ready(self, check: Callable[[], None]) -> None:
         """Wait for the first metrics of every observer, which each publishes once subscribed."""
@@ -186,7 +189,7 @@ class Launcher:
                 service.process.kill()
                 service.process.wait()
 
-    def _run_threads(self, session, results: Path) -> None:
+    def _run_threads(self, session, launcher: Node, results: Path) -> None:
         torch.set_num_threads(self.run.learner.torch_threads)
         errors: list[BaseException] = []
         observers = self._start_threads(session, self.observers, errors)
@@ -197,7 +200,7 @@ class Launcher:
             while not results.exists() and not errors:
                 self._report()
                 time.sleep(POLL_SECONDS)
-                check_control(self._node)
+                check_control(launcher)
         finally:
             self._end_threads(services)
             self._end_threads(observers)

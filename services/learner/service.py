@@ -116,6 +116,8 @@ class LearnerService:
             model_id=self.model_id,
             incarnation=self.incarnation,
             rollout_shape=(self.run_config.ppo.rollout_steps, self.run_config.actor.envs_per_actor),
+            stop_choice=self.learner.policy.stop_choice,
+            param_dim=self.learner.policy.param_dim,
         )
 
     def _publish_weights(self) -> None:
