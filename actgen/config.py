@@ -14,7 +14,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import Field, NonNegativeFloat, PositiveFloat, PositiveInt, ValidationError
+from pydantic import Field, NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt, ValidationError
 
 from actgen.envs.create.config import CreateConfig
 from actgen.envs.gridworld.config import GridworldConfig
@@ -115,6 +115,9 @@ class ActorConfig(Section):
     """An actor collects at most this many rollouts with one weights version, then waits for newer
     weights: collection overlaps the learner's update without running ahead into rollouts the
     learner would drop as stale (sync mode: one)."""
+    weights_refetch_seconds: PositiveFloat = 2.0
+    """After this long without newer weights, an actor asks the learner's queryable for its
+    latest ones, so that a publication it missed (crowded out of its inbox) cannot stall the run."""
     torch_threads: int = 1
 
 
@@ -176,6 +179,25 @@ class RecordConfig(Section):
     """At most this many frames of each actor go into the rerun recording (all are in the MCAP)."""
 
 
+class SupervisionConfig(Section):
+    """How deploy/local.sh keeps a run's service processes alive."""
+
+    max_restarts: NonNegativeInt = 5
+    """Restarts of one service allowed within restart_window_seconds; one more and the run fails."""
+    restart_window_seconds: PositiveFloat = 600.0
+    backoff_seconds: NonNegativeFloat = 1.0
+    """Delay before the first restart; it doubles with each further restart within the window."""
+    backoff_max_seconds: NonNegativeFloat = 30.0
+    restart_hung: bool = True
+    """Kill and restart a service whose liveliness token expired (it stopped answering for a whole
+    bus.lease_ms) while its process still runs, once the token has stayed away absence_grace_seconds."""
+    absence_grace_seconds: NonNegativeFloat = 10.0
+    """How long a liveliness token may stay away before its process counts as hung or gone: the
+    launcher then kills and restarts the service, and services stop when the launcher's token has
+    been away this long. A busy machine can delay a healthy process's keep-alives past a lease;
+    its session reconnects and its token comes back within seconds. A hung process's does not."""
+
+
 class RunConfig(Section):
     env: Literal["gridworld", "recommender", "create", "stacking"]
     preset: str
@@ -195,6 +217,7 @@ class RunConfig(Section):
     evaluator: EvaluatorConfig = EvaluatorConfig()
     bus: BusConfig = BusConfig()
     record: RecordConfig = RecordConfig()
+    supervision: SupervisionConfig = SupervisionConfig()
 
     @property
     def method(self) -> str:

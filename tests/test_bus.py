@@ -23,7 +23,7 @@ from actgen.errors import UserError
 from actgen.runs import run_id_of
 import rl_helpers
 from rl_helpers import ground_truth_table, policy_for, policy_tensors, smoke_config
-from services.common import fetch_embeddings, weights_context
+from services.common import LearnerWeights, fetch_embeddings
 from services.embedder.service import embeddings_body
 from services.launch.launcher import free_loopback_port
 
@@ -103,7 +103,7 @@ def test_a_late_joiner_gets_the_latest_weights_and_then_the_newer_ones(endpoint,
 
     def weights(version: int) -> bytes:
         scaled = {name: array + version for name, array in tensors.items()}
-        return encode(schemas.WEIGHTS, {"version": version, "model_id": table.model_id, "env_steps": 256 * version, "final": False,
+        return encode(schemas.WEIGHTS, {"incarnation": "learner-start-1", "version": version, "model_id": table.model_id, "env_steps": 256 * version, "final": False,
                                         "published_at": time.time(), "tensors": scaled})
 
     with node(endpoint, "learner") as learner:
@@ -113,19 +113,18 @@ def test_a_late_joiner_gets_the_latest_weights_and_then_the_newer_ones(endpoint,
             server.update(weights(version))
             publisher.put(weights(version))
         with node(endpoint, "actor", "actor-late") as late:
-            context = weights_context(table.model_id, tensors)
+            follower = LearnerWeights(late, table.model_id, tensors)
             inbox = late.inbox(late.keys.weights, schemas.WEIGHTS, latest_only=True, capacity=2)
             # as the actor does: a session just opened may not know the queryable yet, so ask again
-            latest = late.wait_for(lambda: late.fetch_latest(late.keys.weights, schemas.WEIGHTS, context), "weights",
-                                   timeout=PATIENCE_SECONDS, retry_seconds=0.05)
-            assert latest["version"] == 2 and latest["env_steps"] == 512
+            latest = late.wait_for(follower.fetch, "weights", timeout=PATIENCE_SECONDS, retry_seconds=0.05)
+            assert follower.incarnation == "learner-start-1" and latest["version"] == 2 and latest["env_steps"] == 512
             name = next(iter(tensors))
             np.testing.assert_array_equal(latest["tensors"][name], tensors[name] + 2)
 
             server.update(weights(3))
             eventually(lambda: publisher.matching_status.matching, "the late joiner's subscription at the learner")
             publisher.put(weights(3))
-            newer = eventually(lambda: inbox.drain(context), "the next weights")
+            newer = eventually(lambda: inbox.drain(follower.context()), "the next weights")
             assert [body["version"] for _, body in newer] == [3]
 
 

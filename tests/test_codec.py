@@ -31,9 +31,9 @@ def bodies() -> dict[str, dict]:
     image = actor.env.render(0)
     return {
         "actgen.embeddings": embeddings_body(table, "gridworld"),
-        "actgen.weights": {"version": 3, "model_id": table.model_id, "env_steps": 2048, "final": False, "published_at": time.time(),
+        "actgen.weights": {"incarnation": "learner-start-1", "version": 3, "model_id": table.model_id, "env_steps": 2048, "final": False, "published_at": time.time(),
                            "tensors": policy_tensors(policy_for(run, table))},
-        "actgen.rollout": rollout.to_body(),
+        "actgen.rollout": {**rollout.to_body(), "incarnation": "learner-start-1"},
         "actgen.episode": {"actor": "actor-0", "version": 3, "env_index": episodes[0].env_index, "episode_return": episodes[0].episode_return,
                            "score": episodes[0].score, "length": episodes[0].length, "action_set": episodes[0].action_set},
         "actgen.frame": {"actor": "actor-0", "version": 3, "env_index": 0, "step": 256, "image": image,
@@ -109,14 +109,15 @@ def test_truncated_and_non_msgpack_payloads_are_malformed(bodies):
     assert reason(b"\xc1 not msgpack", "actgen.rollout") == "malformed"
     assert reason(data + b"\x00", "actgen.rollout") == "malformed"  # trailing bytes
     assert reason(pack([1, 2, 3]), "actgen.rollout") == "malformed"
-    assert reason(pack({"schema": "actgen.rollout", "version": 1}), "actgen.rollout") == "malformed"
-    assert reason(pack({"schema": "actgen.rollout", "version": 1, "body": [1]}), "actgen.rollout") == "malformed"
+    version = SCHEMAS["actgen.rollout"].version
+    assert reason(pack({"schema": "actgen.rollout", "version": version}), "actgen.rollout") == "malformed"
+    assert reason(pack({"schema": "actgen.rollout", "version": version, "body": [1]}), "actgen.rollout") == "malformed"
 
 
 def test_another_schema_or_version_is_rejected(bodies):
     assert reason(payload(bodies, "actgen.episode"), "actgen.rollout") == "wrong_schema"
     message = raw_message(bodies, "actgen.rollout")
-    message["version"] = 2
+    message["version"] = SCHEMAS["actgen.rollout"].version + 1
     assert reason(pack(message), "actgen.rollout") == "wrong_version"
 
 

@@ -7,6 +7,7 @@ rejections are counted by reason and published with the service's metrics.
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -20,6 +21,8 @@ from actgen.bus.keys import Keys
 
 POLL_SECONDS = 0.002
 """How long a waiting loop sleeps between looks at its channels."""
+REJECTIONS_EVERY_SECONDS = 1.0
+"""At most this often, a waiting service publishes rejection counts that grew."""
 CONTROL_CAPACITY = 16
 """Control messages kept until a service next checks for a stop (the newest, when more come)."""
 
@@ -38,6 +41,9 @@ class Node:
         self._control = self.inbox(self.keys.control, schemas.CONTROL, capacity=CONTROL_CAPACITY, latest_only=True)
         self._supervisor: Liveliness | None = None
         self.stop_requested = False
+        self.finish_requested = False
+        self._published_rejections = 0
+        self._rejections_published_at = -math.inf
 
     def publisher(self, key: str, reliable: bool = False) -> zenoh.Publisher:
         """A publisher; `reliable` ones block under congestion instead of dropping (rollouts)."""
@@ -81,17 +87,34 @@ class Node:
 
     def check_stop(self) -> bool:
         """Whether a stop was requested on the control key, by `request_stop`, or by the
-        supervisor's going away."""
-        if self._control.drain():
-            self.stop_requested = True
-        if self._supervisor is not None and not self._supervisor.poll() and self._supervisor.departed:
+        supervisor's staying away; a `finish` on the control key sets `finish_requested` (the
+        learner ends training with the weights it has)."""
+        for _, body in self._control.drain():
+            if body["command"] == "finish":
+                self.finish_requested = True
+            else:
+                self.stop_requested = True
+        if self._supervisor is not None and self._supervisor_gone():
             self.stop_requested = True
         return self.stop_requested
 
-    def stop_with(self, service: str) -> None:
-        """Stop once every instance of `service` that was seen has gone: a service started by a
-        launcher ends with it, even if the launcher was killed without a word."""
+    def stop_with(self, service: str, grace_seconds: float = 0.0) -> None:
+        """Stop once every instance of `service` that was seen has been gone for `grace_seconds`:
+        a service started by a launcher ends with it, even if the launcher was killed without a
+        word. The grace lets a token come back that expired because a busy machine delayed its
+        keep-alives (its session reconnects within seconds)."""
         self._supervisor = self.watch(service)
+        self._supervisor_grace = grace_seconds
+        self._supervisor_missing_since: float | None = None
+
+    def _supervisor_gone(self) -> bool:
+        if self._supervisor.poll() or not self._supervisor.departed:
+            self._supervisor_missing_since = None
+            return False
+        now = time.monotonic()
+        if self._supervisor_missing_since is None:
+            self._supervisor_missing_since = now
+        return now - self._supervisor_missing_since >= self._supervisor_grace
 
     def request_stop(self) -> None:
         self.stop_requested = True
@@ -100,6 +123,14 @@ class Node:
         body = {"service": self.service, "instance": self.instance, "step": step, "time": time.time(),
                 "values": {**values, **self.rejections.metrics()}}
         self._metrics.put(encode(schemas.METRICS, body))
+        self._published_rejections = self.rejections.total()
+
+    def publish_new_rejections(self, step: int) -> None:
+        """Publish the rejection counts if they grew since the last metrics (for loops that wait)."""
+        now = time.monotonic()
+        if self.rejections.total() != self._published_rejections and now - self._rejections_published_at >= REJECTIONS_EVERY_SECONDS:
+            self._rejections_published_at = now
+            self.publish_metrics(step, {})
 
     def watch(self, service: str) -> Liveliness:
         """The live instances of `service`, from their liveliness tokens."""
@@ -128,6 +159,8 @@ class Inbox:
                 break
             key = str(sample.key_expr)
             try:
+                if len(sample.payload) > self.schema.max_bytes:  # refused before it is copied
+                    raise Rejected("oversized", f"{len(sample.payload)} bytes > {self.schema.max_bytes}")
                 messages.append((key, decode(sample.payload.to_bytes(), self.schema, context)))
             except Rejected as rejected:
                 self.node.rejections.add(rejected, key)

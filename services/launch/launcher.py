@@ -33,6 +33,7 @@ from actgen.runs import run_id_of
 from services.actor.service import ActorService
 from services.embedder.service import EmbedderService
 from services.evaluator.service import RESULTS_FILE, EvaluatorService
+from services.launch.supervise import RunFailed, ServiceProcess, Supervisor, describe_exit, last_line
 from services.learner.service import LearnerService
 from services.recorder.service import RecorderService
 from services.viewer.service import ViewerService
@@ -49,18 +50,6 @@ SERVICE_CLASSES = {"embedder": EmbedderService, "learner": LearnerService, "acto
 
 
 @dataclass
-class ServiceProcess:
-    name: str
-    instance: str
-    process: subprocess.Popen
-    log: Path
-
-    @property
-    def label(self) -> str:
-        return self.name if self.name != "actor" else self.instance
-
-
-@dataclass
 class Progress:
     """What the launcher hears on the bus: the learner's latest metrics and validation scores."""
 
@@ -68,10 +57,26 @@ class Progress:
     validations: list[tuple[int, float]] = field(default_factory=list)
 
 
+def say(message: str) -> None:
+    print(f"actgen: {message}", flush=True)
+
+
+def check_control(node: Node) -> None:
+    """Read the control key (an unread inbox would fill up and hold back the router's session);
+    a UserError when someone asked the run to stop."""
+    if node.check_stop():
+        raise UserError(STOPPED)
+
+
 def free_loopback_port() -> int:
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
         return probe.getsockname()[1]
+
+
+def router_bus(endpoint: str, lease_ms: int) -> BusConfig:
+    """The launcher's router: listening on `endpoint` (loopback) alone, no multicast scouting."""
+    return BusConfig(mode="router", listen=[endpoint], connect=[], multicast_scouting=False, lease_ms=lease_ms)
 
 
 def service_plan(run: RunConfig) -> list[tuple[str, str]]:
@@ -100,8 +105,8 @@ class Launcher:
         """Run to the end; the contents of results.json."""
         results = self.run_dir / RESULTS_FILE
         results.unlink(missing_ok=True)
-        router = BusConfig(mode="router", listen=[self.endpoint], connect=[], multicast_scouting=False, lease_ms=self.run.bus.lease_ms)
-        with open_session(router) as session:
+        with open_session(router_bus(self.endpoint, self.run.bus.lease_ms)) as session:
+            say(f"bus router at {self.endpoint}, run id {self.run_id}")
             node = Node(session, self.run_id, "launcher", "0")
             try:
                 self._follow_progress(node)
@@ -119,25 +124,29 @@ class Launcher:
         logs = self.run_dir / "logs"
         logs.mkdir(exist_ok=True)
         observers = [self._spawn(name, instance, logs) for name, instance in self.observers]
-        services: list[ServiceProcess] = []
+        supervisor = Supervisor(self.run.supervision, node, lambda name, instance: self._spawn(name, instance, logs), say)
         try:
             self._wait_ready(lambda: self._check_processes(observers))
-            services = [self._spawn(name, instance, logs) for name, instance in service_plan(self.run)]
+            supervisor.start(service_plan(self.run))
             while not results.exists():
-                if node.check_stop():
-                    raise UserError(STOPPED)
                 self._report()
-                self._check_processes(observers + services)
+                self._check_processes(observers)
+                supervisor.check()
                 time.sleep(POLL_SECONDS)
+                check_control(node)
         finally:
-            self._stop(node, services, observers)
+            self._stop(node, supervisor.services, observers)
+        if supervisor.restart_counts():
+            say("restarts during the run: " + ", ".join(f"{label} {count}" for label, count in supervisor.restart_counts().items()))
 
     @staticmethod
-    def _check_processes(services: list[ServiceProcess]) -> None:
-        for service in services:
-            code = service.process.poll()
+    def _check_processes(observers: list[ServiceProcess]) -> None:
+        """Observers are not restarted: one that dies fails the run, as a supervised service
+        that is done for does."""
+        for observer in observers:
+            code = observer.process.poll()
             if code is not None and code != 0:
-                raise UserError(f"{service.label} exited with status {code}; see {service.log}")
+                raise RunFailed(f"{observer.label} stopped ({describe_exit(code)}): {last_line(observer.log)}")
 
     def _wait_ready(self, check: Callable[[], None]) -> None:
         """Wait for the first metrics of every observer, which each publishes once subscribed."""
@@ -189,10 +198,9 @@ class Launcher:
             self._wait_ready(lambda: self._check_threads(errors))
             services = self._start_threads(session, service_plan(self.run), errors)
             while not results.exists() and not errors:
-                if launcher.check_stop():
-                    raise UserError(STOPPED)
                 self._report()
                 time.sleep(POLL_SECONDS)
+                check_control(launcher)
         finally:
             self._end_threads(services)
             self._end_threads(observers)
@@ -230,6 +238,7 @@ class Launcher:
             errors.append(error)
 
     def _follow_progress(self, node: Node) -> None:
+        self._node = node
         self._metrics = node.inbox(node.keys.metrics("learner", "*"), schemas.METRICS, capacity=64, latest_only=True)
         self._evals = node.inbox(node.keys.eval("val"), schemas.EVAL, capacity=256)
         self._last_report = 0.0
@@ -239,6 +248,7 @@ class Launcher:
             self.progress.learner = body["values"] | {"version": float(body["step"])}
         for _, body in self._evals.drain():
             self.progress.validations.append((body["version"], body["score"]))
+        self._node.publish_new_rejections(int(self.progress.learner.get("version", 0)))
         now = time.monotonic()
         if self.quiet or now - self._last_report < 10.0 or not self.progress.learner:
             return
