@@ -71,20 +71,3 @@ def gaussian_kl(mean_q: torch.Tensor, logvar_q: torch.Tensor, mean_p: torch.Tens
     mean_term = (mean_q - mean_p) ** 2 * torch.exp(-logvar_p)
     return 0.5 * (variance_ratio + mean_term - 1.0 - (logvar_q - logvar_p)).sum(dim=-1)
 
-
-class Centering(nn.Module):
-    """Subtracts the mean over the batch (a running mean at inference), leaving the scale free:
-    batch normalisation without the division by the standard deviation."""
-
-    def __init__(self, features: int, momentum: float):
-        super().__init__()
-        self.momentum = momentum
-        self.register_buffer("running_mean", torch.zeros(features))
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        if not self.training:
-            return x - self.running_mean
-        mean = x.mean(dim=0)
-        with torch.no_grad():
-            self.running_mean.lerp_(mean, self.momentum)
-        return x - mean
