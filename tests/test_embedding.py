@@ -1,0 +1,95 @@
+"""The action embedder: the HVAE learns, q(c | D) ignores the order of D, equal-size clusters, and
+the embeddings file holds what the spec says."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from actgen.config import EmbeddingConfig
+from actgen.embedding.clusters import equal_size_clusters
+from actgen.embedding.codecs import GaussianFeatures
+from actgen.embedding.hvae import HierarchicalVAE
+from actgen.embedding.table import EmbeddingTable
+from actgen.embedding.train import EmbedderTrainer
+from actgen.envs.gridworld.suite import ground_truth_features
+from actgen.splits import reference_splits
+
+ACTIONS, SAMPLES, STEPS = 8, 16, 6
+GRID = 20
+
+
+def straight_line_datasets(seed: int = 0) -> torch.Tensor:
+    """[A, S, T, 2] (x, y) trajectories: action a moves by its own constant step from random starts."""
+    rng = np.random.default_rng(seed)
+    moves = np.array([[1, 0], [-1, 0], [0, 1], [0, -1], [1, 1], [-1, -1], [1, -1], [-1, 1]])
+    starts = rng.integers(5, GRID - 5, size=(ACTIONS, SAMPLES, 1, 2))
+    steps = np.arange(STEPS).reshape(1, 1, STEPS, 1)
+    return torch.from_numpy(starts + moves[:, None, None, :] * steps).float()
+
+
+def small_hvae(seed: int = 0) -> HierarchicalVAE:
+    torch.manual_seed(seed)
+    centre = np.full(2, (GRID - 1) / 2, dtype=np.float32)
+    return HierarchicalVAE(GaussianFeatures(centre, centre), action_dim=4, instance_dim=4, encoder_dim=16, hidden_dim=16, statistic_dim=16)
+
+
+def test_hvae_loss_falls_on_a_tiny_dataset(tmp_path):
+    data = straight_line_datasets()
+    model = small_hvae()
+    config = EmbeddingConfig(epochs=150, lr=5e-3, batch_actions=ACTIONS, samples_per_action=SAMPLES, action_dim=4, ema_decay=0.0)
+
+    def loss() -> float:
+        torch.manual_seed(1)  # the same reparameterisation noise before and after
+        with torch.no_grad():
+            return float(model.elbo_terms(data).loss())
+
+    before = loss()
+    EmbedderTrainer(model, data, config, hierarchical=True, seed=0, checkpoint=tmp_path / "checkpoint.pt", fingerprint="test").run(progress=False)
+    after = loss()
+    assert after < 0.5 * before, (before, after)  # 101 -> 46 here
+
+
+def test_action_embedding_ignores_the_order_of_the_dataset():
+    data = straight_line_datasets()
+    model = small_hvae()
+    shuffled = data[0][torch.randperm(SAMPLES, generator=torch.Generator().manual_seed(3))]
+    torch.testing.assert_close(model.embed(data[0]), model.embed(shuffled), rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(model.embed(data[0]), model.embed(data[0], batch_samples=3), rtol=1e-5, atol=1e-6)
+    assert not torch.allclose(model.embed(data[0]), model.embed(data[1]))
+
+
+def test_clusters_have_sizes_equal_within_one_and_find_separated_groups():
+    rng = np.random.default_rng(0)
+    centres = 10.0 * np.eye(4)
+    vectors = np.concatenate([centre + 0.1 * rng.normal(size=(25, 4)) for centre in centres])
+    labels = equal_size_clusters(vectors, 4, seed=0)
+    assert sorted(np.bincount(labels)) == [25, 25, 25, 25]
+    assert all(len(set(labels[group * 25 : (group + 1) * 25])) == 1 for group in range(4))
+
+    uneven = rng.normal(size=(103, 8))
+    odd = equal_size_clusters(uneven, 10, seed=0)
+    assert set(np.bincount(odd)) == {10, 11} and odd.dtype == np.int64
+    np.testing.assert_array_equal(odd, equal_size_clusters(uneven, 10, seed=0))  # seeded
+    with pytest.raises(ValueError):
+        equal_size_clusters(vectors, 0, seed=0)
+
+
+def test_embeddings_file_holds_ids_vectors_split_and_clusters_of_training_actions(tmp_path):
+    splits = reference_splits("grid_rnd")
+    vectors = ground_truth_features()
+    clusters = equal_size_clusters(vectors[splits.train], 10, seed=0)
+    EmbeddingTable.build(vectors, splits, clusters, "ground_truth").save(tmp_path / "embeddings.npz")
+
+    with np.load(tmp_path / "embeddings.npz") as saved:
+        assert {"ids", "vectors", "split", "cluster"} <= set(saved.files)
+        ids, vectors_saved, split, cluster = saved["ids"], saved["vectors"], saved["split"], saved["cluster"]
+    assert ids.dtype == np.int64 and np.array_equal(ids, np.arange(1024))
+    assert vectors_saved.dtype == np.float32 and vectors_saved.shape == (1024, vectors.shape[1])
+    assert [int((split == code).sum()) for code in (0, 1, 2)] == [512, 256, 256]
+    assert cluster.dtype == np.int64
+    assert (cluster[split != 0] == -1).all() and set(cluster[split == 0]) == set(range(10))
+    np.testing.assert_array_equal(np.flatnonzero(split == 0), np.sort(splits.train))
+    loaded = EmbeddingTable.load(tmp_path / "embeddings.npz")
+    assert loaded.method == "ground_truth" and loaded.model_id == EmbeddingTable.build(vectors, splits, clusters, "x").model_id
