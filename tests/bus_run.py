@@ -201,10 +201,7 @@ def shared_run(tmp_path_factory: pytest.TempPathFactory):
     base = tmp_path_factory.mktemp("shared-run")
     run = RunUnderTest(base / "run", SHARED_RUN_OVERRIDES)
     try:
-        # The embedder publishes metrics once, at its start: its token says it is there.
-        at_work = [service for service in SERVICES if service[0] != "embedder"]
-        run.wait_for(lambda: run.learner_version() >= 1 and all(run.latest(*service) for service in at_work) and ("embedder", "0") in run.alive,
-                     "every service at work")
+        run.wait_for(lambda: run.learner_version() >= 1 and all(run.latest(*service) for service in SERVICES), "every service at work")
         fuzzed_at, printed = run.learner_version(), len(run.output())
         run.fuzz = run_fuzzer(run, base / "fuzz.json", oversized_limit_mib=2)
         run.settle(lambda: run.learner_version() > fuzzed_at + 2)

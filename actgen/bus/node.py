@@ -46,7 +46,7 @@ class Node:
         self._rejections_published_at = -math.inf
 
     def publisher(self, key: str, reliable: bool = False) -> zenoh.Publisher:
-        """A publisher; `reliable` ones block under congestion instead of dropping (rollouts)."""
+        """A publisher; `reliable` ones block under congestion instead of dropping (rollouts, weights, results, control)."""
         if reliable:
             return self.session.declare_publisher(key, congestion_control=zenoh.CongestionControl.BLOCK, reliability=zenoh.Reliability.RELIABLE)
         return self.session.declare_publisher(key)

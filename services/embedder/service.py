@@ -15,6 +15,10 @@ from actgen.embedding.table import EmbeddingTable
 
 log = logging.getLogger("actgen.embedder")
 
+METRICS_EVERY_SECONDS = 2.0
+"""The embedder's metrics are gauges, repeated: a single message can be dropped under congestion
+(it follows the large embeddings message) and then no recorder or viewer would ever see it."""
+
 
 def embeddings_body(table: EmbeddingTable, env: str) -> dict:
     return {"env": env, "method": table.method, "model_id": table.model_id, "ids": table.ids,
@@ -34,7 +38,10 @@ class EmbedderService:
         server = self.node.serve_latest(self.node.keys.embeddings)
         server.update(payload)
         self.node.publisher(self.node.keys.embeddings, reliable=True).put(payload)
-        self.node.publish_metrics(0, {"actions": float(len(table.ids)), "dim": float(table.dim)})
+        metrics = {"actions": float(len(table.ids)), "dim": float(table.dim)}
+        published_at = -float("inf")
         while not self.node.check_stop():
-            self.node.publish_new_rejections(0)
+            if time.monotonic() - published_at >= METRICS_EVERY_SECONDS:
+                self.node.publish_metrics(0, metrics)
+                published_at = time.monotonic()
             time.sleep(POLL_SECONDS * 50)

@@ -97,5 +97,5 @@ class EvaluatorService:
     def _publish(self, split: str, phase: str, version: int, result: EvalResult) -> None:
         body = {"split": split, "phase": phase, "version": version, "metric": self.evaluate.suite.metric, "episodes": result.episodes,
                 "score": result.score, "ci95": result.ci95, "episode_return": result.episode_return}
-        self.node.publisher(self.node.keys.eval(split)).put(encode(schemas.EVAL, body))
+        self.node.publisher(self.node.keys.eval(split), reliable=True).put(encode(schemas.EVAL, body))
         self.node.publish_metrics(version, {f"{split}/score": result.score, f"{split}/ci95": result.ci95})

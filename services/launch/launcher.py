@@ -170,7 +170,7 @@ class Launcher:
 
     def _stop(self, node: Node, services: list[ServiceProcess], observers: list[ServiceProcess]) -> None:
         """Stop the services, then the observers (which leave once the services have gone)."""
-        node.publisher(node.keys.control).put(encode(schemas.CONTROL, {"command": "stop", "reason": "run finished"}))
+        node.publisher(node.keys.control, reliable=True).put(encode(schemas.CONTROL, {"command": "stop", "reason": "run finished"}))
         self._end(services, STOP_GRACE_SECONDS)
         self._end(observers, self.run.record.linger_seconds + STOP_GRACE_SECONDS)
 
