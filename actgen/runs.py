@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +16,8 @@ from actgen.fileio import atomic_write_bytes, ensure_writable_dir
 from actgen.ppo.learner import load_checkpoint_state
 
 CONFIG_FILE = "config.json"
+LAUNCHER_FILE = "launcher.json"
+"""Where a running launcher says how to reach its bus (removed when it ends)."""
 
 
 def prepare_run_dir(run_dir: str | Path, config: RunConfig) -> Path:
@@ -28,6 +32,22 @@ def run_id_of(run_dir: str | Path) -> str:
     '.' and '-' replaced by '_'."""
     name = Path(run_dir).resolve().name
     return "".join(c if (c.isascii() and c.isalnum()) or c in "_.-" else "_" for c in name) or "run"
+
+
+def write_launcher_address(run_dir: str | Path, endpoint: str, run_id: str) -> None:
+    atomic_write_bytes(Path(run_dir) / LAUNCHER_FILE, json.dumps({"endpoint": endpoint, "run_id": run_id, "pid": os.getpid()}).encode() + b"\n")
+
+
+def read_launcher_address(run_dir: str | Path) -> tuple[str, str]:
+    """(endpoint, run id) of the launcher running `run_dir`; a UserError when none is."""
+    path = Path(run_dir) / LAUNCHER_FILE
+    try:
+        address = json.loads(path.read_text())
+        return str(address["endpoint"]), str(address["run_id"])
+    except FileNotFoundError:
+        raise UserError(f"no launcher is running {run_dir} (no {path})") from None
+    except (OSError, ValueError, KeyError, TypeError) as error:
+        raise UserError(f"cannot read {path}: {error}") from None
 
 
 BEST_WEIGHTS = Path("checkpoints") / "best.safetensors"

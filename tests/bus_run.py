@@ -146,8 +146,11 @@ class RunUnderTest:
         self.control.put(encode(schemas.CONTROL, {"command": command, "reason": "test"}))
 
     def finish(self) -> int:
-        """End training now and wait for the run to complete: the launcher's exit status."""
-        self.send("finish")
+        """End training now, as a user does (deploy/control.sh finish), and wait for the run to
+        complete: the launcher's exit status."""
+        control = subprocess.run([sys.executable, "-m", "services.control", "finish", "--run", str(self.run_dir)], cwd=ROOT,
+                                 capture_output=True, text=True, timeout=WAIT_SECONDS)
+        assert control.returncode == 0, control.stdout + control.stderr
         try:
             return self.launcher.wait(timeout=WAIT_SECONDS)
         except subprocess.TimeoutExpired:

@@ -67,6 +67,11 @@ def test_unwritable_run_directory(tmp_path):
     assert_one_line_error(result, "cannot write to directory", str(in_the_way / "run"))
 
 
+def test_control_without_a_running_launcher_is_one_line(tmp_path):
+    result = subprocess.run([sys.executable, "-m", "services.control", "finish", "--run", str(tmp_path)], capture_output=True, text=True, timeout=60)
+    assert_one_line_error(result, "no launcher is running", str(tmp_path))
+
+
 def test_corrupt_dataset_file(tmp_path):
     run = tmp_path / "run"
     command = ["datasets", "--env", "gridworld", "--preset", "smoke", "--run", str(run), "--quiet", *SMALL]

@@ -107,7 +107,8 @@ def test_learner_killed_resumes_from_its_checkpoint_and_the_actors_follow(shared
 
 def test_run_completes_with_whole_rollouts_and_says_what_it_restarted(shared_run):
     run = shared_run
-    assert run.finish() == 0
+    assert run.finish() == 0  # deploy/control.sh finish, found the launcher from its address file
+    assert not (run.run_dir / "launcher.json").exists()  # removed once the launcher ended
     results = json.loads((run.run_dir / "results.json").read_text())
     assert results["env_steps"] > 0 and results["env_steps"] % ROLLOUT_ENV_STEPS == 0
     summary = run.output().split("restarts during the run:")[-1].splitlines()[0]

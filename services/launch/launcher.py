@@ -29,7 +29,7 @@ from actgen.bus.node import Node
 from actgen.bus.session import open_session
 from actgen.config import BusConfig, RunConfig
 from actgen.errors import UserError
-from actgen.runs import run_id_of
+from actgen.runs import LAUNCHER_FILE, run_id_of, write_launcher_address
 from services.actor.service import ActorService
 from services.embedder.service import EmbedderService
 from services.evaluator.service import RESULTS_FILE, EvaluatorService
@@ -108,6 +108,7 @@ class Launcher:
         with open_session(router_bus(self.endpoint, self.run.bus.lease_ms)) as session:
             say(f"bus router at {self.endpoint}, run id {self.run_id}")
             node = Node(session, self.run_id, "launcher", "0")
+            write_launcher_address(self.run_dir, self.endpoint, self.run_id)
             try:
                 self._follow_progress(node)
                 self._ready = {name: node.inbox(node.keys.metrics(name, "*"), schemas.METRICS, capacity=4, latest_only=True)
@@ -117,6 +118,7 @@ class Launcher:
                 else:
                     self._run_processes(node, results)
             finally:
+                (self.run_dir / LAUNCHER_FILE).unlink(missing_ok=True)
                 node.close()
         return json.loads(results.read_text())
 
