@@ -39,15 +39,28 @@ def write_launcher_address(run_dir: str | Path, endpoint: str, run_id: str) -> N
 
 
 def read_launcher_address(run_dir: str | Path) -> tuple[str, str]:
-    """(endpoint, run id) of the launcher running `run_dir`; a UserError when none is."""
+    """(endpoint, run id) of the launcher running `run_dir` on this machine; a UserError when none is."""
     path = Path(run_dir) / LAUNCHER_FILE
     try:
         address = json.loads(path.read_text())
-        return str(address["endpoint"]), str(address["run_id"])
+        endpoint, run_id, pid = str(address["endpoint"]), str(address["run_id"]), int(address["pid"])
     except FileNotFoundError:
         raise UserError(f"no launcher is running {run_dir} (no {path})") from None
     except (OSError, ValueError, KeyError, TypeError) as error:
         raise UserError(f"cannot read {path}: {error}") from None
+    if not _process_exists(pid):
+        raise UserError(f"no launcher is running {run_dir}: process {pid} of {path} is gone (the launcher was killed)")
+    return endpoint, run_id
+
+
+def _process_exists(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
 
 
 BEST_WEIGHTS = Path("checkpoints") / "best.safetensors"

@@ -67,9 +67,15 @@ def test_unwritable_run_directory(tmp_path):
     assert_one_line_error(result, "cannot write to directory", str(in_the_way / "run"))
 
 
+def control(command: str, run: Path) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "services.control", command, "--run", str(run)], capture_output=True, text=True, timeout=60)
+
+
 def test_control_without_a_running_launcher_is_one_line(tmp_path):
-    result = subprocess.run([sys.executable, "-m", "services.control", "finish", "--run", str(tmp_path)], capture_output=True, text=True, timeout=60)
-    assert_one_line_error(result, "no launcher is running", str(tmp_path))
+    assert_one_line_error(control("finish", tmp_path), "no launcher is running", str(tmp_path))
+    gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True).stdout.strip()
+    (tmp_path / "launcher.json").write_text(json.dumps({"endpoint": "tcp/127.0.0.1:9", "run_id": "r", "pid": int(gone)}))
+    assert_one_line_error(control("stop", tmp_path), "no launcher is running", f"process {gone}", "killed")
 
 
 def test_corrupt_dataset_file(tmp_path):
