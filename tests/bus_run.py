@@ -110,7 +110,8 @@ class RunUnderTest:
                 body = decode(sample.payload.to_bytes(), schemas.METRICS)
             except Rejected:  # the fuzzer's
                 continue
-            self.history.setdefault((body["service"], body["instance"]), []).append(body["values"] | {"step": float(body["step"])})
+            entry = body["values"] | {"step": float(body["step"]), "time": float(body["time"])}
+            self.history.setdefault((body["service"], body["instance"]), []).append(entry)
 
     def seen(self, service: str, instance: str = "0") -> int:
         """How many metrics messages of a service have arrived so far."""
