@@ -22,7 +22,7 @@ import pytest
 import zenoh
 
 from actgen.bus import schemas
-from actgen.bus.codec import Rejected, decode, encode
+from actgen.bus.codec import Rejected, decode
 from actgen.bus.keys import Keys
 from actgen.runs import run_id_of
 
@@ -44,7 +44,8 @@ SHARED_RUN_OVERRIDES = (
 
 class RunUnderTest:
     """deploy/local.sh's launcher as a child process (in its own process group), and a bus
-    session of the test's own on the launcher's router: metrics by service, control messages."""
+    session of the test's own on the launcher's router (metrics by service, liveliness tokens).
+    `finish` goes through deploy/control.sh, as a user's would."""
 
     def __init__(self, run_dir: Path, overrides: tuple[str, ...], preset: str = "smoke"):
         self.run_dir = run_dir
@@ -67,7 +68,6 @@ class RunUnderTest:
         self.tokens = self.session.liveliness().declare_subscriber(self.keys.alive(), zenoh.handlers.FifoChannel(4096), history=True)
         self.alive: set[tuple[str, str]] = set()
         """(service, instance) of every liveliness token on the bus."""
-        self.control = self.session.declare_publisher(self.keys.control)
 
     def _wait_for_endpoint(self) -> str:
         found = self.wait_for(lambda: re.search(r"bus router at (\S+),", self.output()), "the launcher's router")
@@ -142,9 +142,6 @@ class RunUnderTest:
                     return child
             return None
         return int(self.wait_for(find, f"the {service} {instance} process"))
-
-    def send(self, command: str) -> None:
-        self.control.put(encode(schemas.CONTROL, {"command": command, "reason": "test"}))
 
     def finish(self) -> int:
         """End training now, as a user does (deploy/control.sh finish), and wait for the run to
