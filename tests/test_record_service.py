@@ -116,7 +116,9 @@ def record_then_stop(bus, signum: int) -> tuple[RecorderUnderTest, list[bytes]]:
 
 def test_sigterm_finishes_the_file_with_every_message(bus):
     recorder, sent = record_then_stop(bus, signal.SIGTERM)
-    assert recorder.process.returncode == 0, recorder.process.stderr.read().decode()
+    errors = recorder.process.stderr.read().decode()
+    assert recorder.process.returncode == 0, errors
+    assert "left unfinished" not in errors  # its own open file is not an earlier recorder's
     files = list((recorder.run_dir / "record").iterdir())
     assert [path.name for path in files] == [f"{recorder.keys.run_id}.0000.mcap"]
     assert recorded_episodes(files[0]) == sent

@@ -35,9 +35,10 @@ class RecorderService:
         self.lifetime = ObserverLifetime(node, self.presence, run.record.linger_seconds)
         # The run's config as saved, not this process's copy (which has its own bus endpoints).
         saved = load_saved_config(run_dir / CONFIG_FILE)
-        self.recorder = RunRecorder(record_dir(run_dir, instance), node.keys.run_id, saved.to_json(), run.record)
-        for unfinished in sorted(self.recorder.directory.glob("*" + PARTIAL_SUFFIX)):
+        directory = record_dir(run_dir, instance)
+        for unfinished in sorted(directory.glob("*" + PARTIAL_SUFFIX)):  # before this recorder opens its own
             log.warning("%s was left unfinished by an earlier recorder; recover it with `actgen salvage %s`", unfinished, unfinished)
+        self.recorder = RunRecorder(directory, node.keys.run_id, saved.to_json(), run.record)
 
     def run(self) -> None:
         observe(self)
