@@ -1,10 +1,10 @@
 """The grid world's ceiling per split: the success a perfect planner reaches with the action sets
-a policy is given, uniform sets of 50 from the training, validation or test actions.
+a policy is given: uniform sets (of 50 by default) from the training, validation or test actions.
 
     python benchmarks/gridworld_oracle.py                  # 2,000 episodes per split, seed 0
     python benchmarks/gridworld_oracle.py --episodes 10000 --set-size 50 --seed 1
 
-Every macro-action is simulated once from every free cell of every layout with the env's own
+Every macro-action is simulated once from every interior cell of every layout with the env's own
 dynamics; a breadth-first search over the cells reachable after each macro-action then says
 whether the goal can be reached in the episode's 10 macro-actions. Figures are printed, never
 asserted: a learned policy's success on a split is at most its ceiling here.
