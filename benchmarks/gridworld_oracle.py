@@ -62,6 +62,7 @@ def shortest(end: np.ndarray, goal: np.ndarray, action_set: np.ndarray, macro_ac
     """The fewest choices from `action_set` that reach the goal from the start (0: not within `macro_actions`)."""
     frontier = np.array([dynamics.START[0] * SIZE + dynamics.START[1]])
     seen = np.zeros(CELLS, dtype=bool)
+    seen[frontier] = True
     for depth in range(1, macro_actions + 1):
         if goal[frontier][:, action_set].any():
             return depth
@@ -96,7 +97,7 @@ def main() -> None:
         interval = 1.96 * np.sqrt(rate * (1 - rate) / args.episodes)
         print(f"{name:<6} {len(ids):>7} {rate:>8.3f} {interval:>6.3f} {depths[depths > 0].mean():>22.2f}")
     everything = np.array([shortest(*table, np.arange(NUM_ACTIONS), macro_actions) for table in tables])
-    print(f"all {NUM_ACTIONS} actions available: ceiling {np.mean(everything > 0):.3f}, fewest choices {everything.mean():.2f} "
+    print(f"all {NUM_ACTIONS} actions available: ceiling {np.mean(everything > 0):.3f}, fewest choices {everything[everything > 0].mean():.2f} "
           f"(over the {len(layouts)} layouts; {time.perf_counter() - started:.0f} s in all)")
 
 
