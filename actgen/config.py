@@ -69,6 +69,10 @@ class PolicyConfig(Section):
     standardize_embeddings: bool = True
     """Give the policy embeddings shifted and scaled to zero mean and unit variance per dimension,
     with statistics of the training actions only (the paper's code feeds them raw)."""
+    observation_encoding: Literal["raw", "onehot"] = "raw"
+    """How a vector observation enters the state encoder: as it is, or, for observations of small
+    integer codes (the grid world's object types), each element as a one-hot over the codes 0 to
+    the space's high. `ppo.normalize_observations` then applies to the encoded vector."""
 
 
 class PPOConfig(Section):

@@ -233,3 +233,15 @@ def test_published_weights_are_every_tensor_in_its_own_dtype(run, table):
     assert {name: str(array.dtype) for name, array in weights.items()} == {name: str(t.dtype).removeprefix("torch.") for name, t in state.items()}
     assert weights["obs_norm.mean"].dtype == np.float64  # the normaliser's statistics are not rounded
     assert_same_weights(weights, policy_tensors(learner.policy))
+
+
+def test_the_observation_normaliser_learns_the_statistics_of_the_encoded_observations(table):
+    run = smoke_config("ppo.epochs=1", "ppo.minibatches=2", "ppo.rollout_steps=32", "actor.envs_per_actor=4", "policy.observation_encoding=onehot")
+    learner = new_learner(run, table)
+    rollout, _ = Actor(run, table, policy=learner.policy).collect()
+    learner.offer(rollout)
+    learner.update()
+    codes = rollout.obs.reshape(-1, rollout.obs.shape[-1])
+    onehot = (codes[:, :, None] == np.arange(learner.policy.onehot_codes)).reshape(len(codes), -1)
+    np.testing.assert_allclose(learner.policy.obs_norm.mean.numpy(), onehot.mean(axis=0), atol=1e-12)
+    assert learner.policy.obs_norm.mean.shape == (81 * 12,)

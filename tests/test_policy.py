@@ -5,6 +5,7 @@ to the order of the set; the split first layer; the stop logit; the Beta head ov
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 
 import gymnasium as gym
 import numpy as np
@@ -13,6 +14,8 @@ import torch
 from torch import nn
 
 from actgen.config import PolicyConfig
+from actgen.errors import UserError
+from actgen.policy import build
 from actgen.policy.agent import Agent
 from actgen.policy.evaluate import SplitEvaluator
 from actgen.policy.utility import PolicyOutput, UtilityPolicy, log_prob_and_entropy, sample_actions
@@ -211,3 +214,38 @@ def test_an_evaluation_depends_only_on_its_weights_split_and_episodes():
     evaluator(weights, "test", 48)
     assert evaluator(weights, "val", 48) == first
     assert SplitEvaluator(run, table)(weights, "val", 48) == first
+
+
+def test_onehot_encoding_gives_each_element_one_hot_over_the_spaces_codes():
+    policy = UtilityPolicy(VECTOR_SPACE, EMBEDDING_DIM, CONFIG.model_copy(update={"observation_encoding": "onehot"}), normalize_observations=False)
+    obs = torch.tensor([[0, 1, 2, 3] * 3, [3] * 12], dtype=torch.uint8)
+    features = policy.features(obs)
+    assert features.shape == (2, 12 * 4)  # codes 0..3 of Box(0, 3)
+    expected_first = np.zeros((12, 4))
+    expected_first[np.arange(12), [0, 1, 2, 3] * 3] = 1
+    np.testing.assert_array_equal(features[0].numpy(), expected_first.ravel())
+    np.testing.assert_array_equal(features[1].numpy().reshape(12, 4)[:, 3], np.ones(12))
+    assert policy.actor_body.net[0].in_features == 48
+
+
+def test_onehot_encoding_separates_codes_that_normalised_values_barely_tell_apart():
+    """The grid world's lava (9), agent (10) and opening (11) are neighbouring integers; one-hot
+    they are orthogonal, each at the same distance from the others."""
+    space = gym.spaces.Box(0, 11, shape=(1,), dtype=np.uint8)
+    policy = UtilityPolicy(space, EMBEDDING_DIM, CONFIG.model_copy(update={"observation_encoding": "onehot"}), normalize_observations=False)
+    lava, agent, opening, empty = policy.features(torch.tensor([[9], [10], [11], [1]], dtype=torch.uint8)).float()
+    assert torch.dist(lava, agent) == torch.dist(lava, opening) == torch.dist(lava, empty) == math.sqrt(2)
+
+
+@pytest.mark.parametrize("space", [IMAGE_SPACE, gym.spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)], ids=["image", "float"])
+def test_onehot_encoding_refuses_observations_that_are_not_integer_codes(space):
+    with pytest.raises(ValueError, match="one-hot"):
+        UtilityPolicy(space, EMBEDDING_DIM, CONFIG.model_copy(update={"observation_encoding": "onehot"}))
+
+
+def test_a_onehot_encoding_the_envs_observations_cannot_take_is_one_clear_user_error():
+    run = smoke_config("policy.observation_encoding=onehot")
+    image_env = SimpleNamespace(observation_space=IMAGE_SPACE, param_dim=2, stop_choice=False)
+    with pytest.raises(UserError, match="observation_encoding=onehot needs observations of integer codes") as caught:
+        build.make_policy(run, image_env, EMBEDDING_DIM)
+    assert "\n" not in str(caught.value)

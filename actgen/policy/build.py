@@ -6,8 +6,9 @@ import numpy as np
 
 from actgen.config import RunConfig
 from actgen.embedding.table import EmbeddingTable
+from actgen.errors import UserError
 from actgen.envs.vector import VectorEnv
-from actgen.policy.utility import UtilityPolicy
+from actgen.policy.utility import UtilityPolicy, takes_onehot
 
 STD_FLOOR = 1e-6
 """Added to each dimension's standard deviation before dividing by it."""
@@ -23,6 +24,8 @@ def policy_embeddings(run: RunConfig, table: EmbeddingTable) -> np.ndarray:
 
 
 def make_policy(run: RunConfig, env: VectorEnv, embedding_dim: int) -> UtilityPolicy:
+    if run.policy.observation_encoding == "onehot" and not takes_onehot(env.observation_space):
+        raise UserError(f"policy.observation_encoding=onehot needs observations of integer codes; {run.env} observes {env.observation_space}")
     return UtilityPolicy(
         env.observation_space,
         embedding_dim,

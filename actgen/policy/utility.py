@@ -43,6 +43,11 @@ def is_image(space: gym.spaces.Box) -> bool:
     return space.dtype == np.uint8 and len(space.shape) == 3
 
 
+def takes_onehot(space: gym.spaces.Box) -> bool:
+    """Whether `space` holds vectors of non-negative integer codes, which a one-hot can encode."""
+    return not is_image(space) and np.issubdtype(space.dtype, np.integer) and bool(np.all(space.low >= 0))
+
+
 class VectorEncoder(nn.Module):
     """Linear-Tanh-Linear-Tanh over a normalised observation vector."""
 
@@ -99,11 +104,14 @@ class UtilityPolicy(nn.Module):
         self.param_dim = param_dim
         self.stop_choice = stop_choice
         self.normalize_observations = normalize_observations and not self.image
+        if config.observation_encoding == "onehot" and not takes_onehot(observation_space):
+            raise ValueError(f"a one-hot observation encoding needs vectors of non-negative integer codes, not {observation_space}")
         if self.image:
             self.actor_body = ImageEncoder(*observation_space.shape, hidden, g)
             self.critic_body = ImageEncoder(*observation_space.shape, hidden, g)
         else:
-            features = int(np.prod(observation_space.shape))
+            self.onehot_codes = int(observation_space.high.max()) + 1 if config.observation_encoding == "onehot" else 0
+            features = int(np.prod(observation_space.shape)) * max(1, self.onehot_codes)
             self.obs_norm = RunningNorm((features,))
             self.actor_body = VectorEncoder(features, hidden, g)
             self.critic_body = VectorEncoder(features, hidden, g)
@@ -121,12 +129,17 @@ class UtilityPolicy(nn.Module):
         """The action part of the utility's first layer for every action: [A, hidden]."""
         return self.utility_action(self.action_projection(embeddings))
 
+    def features(self, obs: torch.Tensor) -> torch.Tensor:
+        """Vector observations [B, ...] flattened and encoded, before normalisation: [B, F]."""
+        flat = obs.reshape(obs.shape[0], -1)
+        return nn.functional.one_hot(flat.long(), self.onehot_codes).flatten(1) if self.onehot_codes else flat
+
     def prepare(self, obs: torch.Tensor) -> torch.Tensor:
-        """Observations as the encoders take them (flattened and normalised vectors, raw images)."""
+        """Observations as the encoders take them (encoded and normalised vectors, raw images)."""
         if self.image:
             return obs
-        flat = obs.reshape(obs.shape[0], -1)
-        return self.obs_norm(flat) if self.normalize_observations else flat.float()
+        features = self.features(obs)
+        return self.obs_norm(features) if self.normalize_observations else features.float()
 
     def forward(self, obs: torch.Tensor, action_sets: torch.Tensor, keys: torch.Tensor) -> PolicyOutput:
         """Utilities of `action_sets` [B, K] (global ids indexing `keys`) in states `obs` [B, ...]."""

@@ -86,7 +86,7 @@ class PPOLearner:
         stats["lr"] = self.optimizer.param_groups[0]["lr"]
         if self.policy.normalize_observations:
             # After the update, so that the batch was seen with the statistics the actors used.
-            self.policy.obs_norm.update(batch.obs.reshape(len(batch), -1))
+            self.policy.obs_norm.update(self.policy.features(batch.obs))
         lags = [self.version - rollout.version for rollout in rollouts]
         batch_env_steps = sum(rollout.env_steps for rollout in rollouts)
         self.version += 1
