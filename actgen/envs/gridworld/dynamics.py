@@ -49,6 +49,10 @@ class GridDynamics:
         self.steps = np.zeros(num_envs, dtype=np.int64)
         self.subgoal_reached = np.zeros(num_envs, dtype=bool)
         self.success = np.zeros(num_envs, dtype=bool)
+        self.vertical = np.zeros(num_envs, dtype=bool)
+        """Each grid's layout: whether its river is vertical, the river's index and its opening."""
+        self.river = np.zeros(num_envs, dtype=np.int64)
+        self.opening = np.zeros(num_envs, dtype=np.int64)
 
     def reset(self, mask: np.ndarray, rng: np.random.Generator) -> None:
         """Draw a new layout (orientation, river index, opening) for the grids where `mask` is true."""
@@ -71,6 +75,7 @@ class GridDynamics:
                 codes[k, 1 : SIZE - 1, index] = LAVA
                 codes[k, gap, index] = SUBGOAL
         self.codes[mask] = codes
+        self.vertical[mask], self.river[mask], self.opening[mask] = vertical, river, opening
         self.position[mask] = START
         self.steps[mask] = 0
         self.subgoal_reached[mask] = False
