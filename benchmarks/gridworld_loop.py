@@ -8,7 +8,8 @@ finished embedder with the same settings is in `--run`), then each actor's rollo
 turn with the current weights and the learner updates on them, so every update is at lag 0 and a
 seed gives the same curve on any machine. It prints the validation success every
 `evaluator.every_versions` versions, then the final version's train / validation / test success
-with 95% intervals. It takes a core where `deploy/local.sh` takes two, so two settings can run
+with 95% intervals, and saves the learner's checkpoint in `--run` (so that
+`benchmarks/gridworld_layouts.py --run DIR --weights latest` can break its success down). It takes a core where `deploy/local.sh` takes two, so two settings can run
 side by side; a curve here matches the distributed run's only roughly (that one trains at a small,
 varying lag). Figures are printed, never asserted.
 """
@@ -31,7 +32,7 @@ from actgen.policy.build import make_policy, policy_embeddings
 from actgen.policy.evaluate import SplitEvaluator
 from actgen.ppo.learner import PPOLearner
 from actgen.ppo.rollout import RolloutCollector
-from actgen.runs import prepare_run_dir
+from actgen.runs import LEARNER_CHECKPOINT, prepare_run_dir
 
 RECENT_EPISODES = 2000
 """Training episodes the printed training success is the mean of."""
@@ -73,6 +74,7 @@ def main() -> None:
             print(f"version {report.version:5d}  {report.env_steps:>10,} steps  {report.env_steps / (time.perf_counter() - started):6,.0f} steps/s  "
                   f"train {np.mean(scores[-RECENT_EPISODES:]):.3f}  val {validation.score:.3f}  entropy {stats['entropy']:.2f}  "
                   f"kl {stats['approx_kl']:.4f}  clipped {stats['clip_fraction']:.3f}", flush=True)
+    learner.save_checkpoint(args.run / LEARNER_CHECKPOINT)
     for split in ("train", "val", "test"):
         result = evaluator(learner.weights(), split, run.evaluator.final_episodes)
         print(f"{split:5s} {result.score:.3f} ± {result.ci95:.3f} over {result.episodes} episodes")
