@@ -21,6 +21,7 @@ from actgen.config import load_saved_config
 from actgen.embedding.table import EmbeddingTable
 from actgen.envs.action_sets import UniformSets
 from actgen.envs.gridworld import dynamics
+from actgen.envs.gridworld.env import GridworldVector
 from actgen.envs.gridworld.suite import SUITE
 from actgen.policy.agent import Agent
 from actgen.policy.build import make_policy, policy_embeddings
@@ -45,15 +46,16 @@ def main() -> None:
     version, tensors = load_policy_weights(args.run, args.weights)
     sampler = UniformSets(table.splits.ids(args.split), config.sampling.eval_set_size)
     env = SUITE.make_vector_env(config, args.envs, sampler)
-    agent = Agent(make_policy(config, env, table.dim), policy_embeddings(config, table), torch.device("cpu"), args.seed)
+    agent = Agent(make_policy(config, env, table.dim), policy_embeddings(config, table), torch.device("cpu"), args.seed,
+                  deterministic=config.evaluator.deterministic)
     agent.load_weights(tensors)
     outcomes = run_episodes(agent, env, args.episodes, args.seed)
     print(f"{args.run} version {version}, {args.split} actions, {args.episodes} episodes")
     report(outcomes)
 
 
-def run_episodes(agent: Agent, env, episodes: int, seed: int) -> dict[tuple[str, int, int], Counter]:
-    """The outcome counts of `episodes` episodes per layout (orientation, river index, opening)."""
+def run_episodes(agent: Agent, env: GridworldVector, episodes: int, seed: int) -> dict[tuple[str, int, int], Counter]:
+    """The outcomes of `episodes` episodes, counted per layout (orientation, river index, opening)."""
     grid = env.grid
     outcomes: dict[tuple[str, int, int], Counter] = {}
     obs = env.reset(seed)
