@@ -115,10 +115,10 @@ class ActorConfig(Section):
     envs_per_actor: int = 16
     frame_every: int = 256
     """Steps of env 0 between rendered frames sent to the viewer (0: none)."""
-    rollouts_ahead: PositiveInt = 2
-    """Rollouts an actor may collect ahead of newer weights (`actgen.ppo.rollout.RolloutPacer`): 2
-    collects the next rollout while the learner trains on the last one, at a policy lag of one; 1
-    waits for every version (sync mode: always 1)."""
+    rollouts_per_version: int = 2
+    """An actor collects at most this many rollouts with one weights version, then waits for newer
+    weights: collection overlaps the learner's update without running ahead into rollouts the
+    learner would drop as stale (sync mode: one)."""
     weights_refetch_seconds: PositiveFloat = 2.0
     """After this long without newer weights, an actor asks the learner's queryable for its
     latest ones, so that a publication it missed (crowded out of its inbox) cannot stall the run."""

@@ -5,7 +5,6 @@ the in-process mode (every service a thread of one process), with the learner's 
 
     python benchmarks/throughput.py               # every mode
     python benchmarks/throughput.py --updates 40  # longer runs, steadier figures
-    python benchmarks/throughput.py --set actor.rollouts_ahead=1   # any setting, in every mode
 
 Each mode is a real run of the grid world started by the launcher, with the `local` preset's
 rollout and batch sizes and ground-truth embeddings (so that no embedder is trained), without the
@@ -115,11 +114,11 @@ def own_cpu_seconds() -> float:
                for field in ("ru_utime", "ru_stime"))
 
 
-def run_mode(mode: Mode, updates: int, root: Path, overrides: list[str]) -> Figures:
+def run_mode(mode: Mode, updates: int, root: Path) -> Figures:
     run_dir = root / mode.label.replace(",", "").replace(" ", "-")
-    local = load_config("gridworld", "local", overrides)
+    local = load_config("gridworld", "local")
     rollout = local.ppo.rollout_steps * local.actor.envs_per_actor
-    run = load_config("gridworld", "local", [*BENCHMARK_SETTINGS, *overrides, f"ppo.total_env_steps={rollout * mode.actors * (updates + WARMUP_UPDATES)}"])
+    run = load_config("gridworld", "local", [*BENCHMARK_SETTINGS, f"ppo.total_env_steps={rollout * mode.actors * (updates + WARMUP_UPDATES)}"])
     run.actor.actors = mode.actors
     run.learner.sync = mode.sync
     prepare_run_dir(run_dir, run)
@@ -159,20 +158,18 @@ def summarise(records: list[dict], wall: float, other_cores: float) -> Figures:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--updates", type=int, default=20, help="learner updates measured in each mode (after the warm-up)")
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a setting of every mode's run (repeatable)")
     parser.add_argument("--observe", nargs=3, metavar=("ENDPOINT", "RUN_ID", "OUTPUT"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.observe:
         observe(args.observe[0], args.observe[1], Path(args.observe[2]))
         return
-    local = load_config("gridworld", "local", args.set)
+    local = load_config("gridworld", "local")
     print(f"grid world, {local.actor.envs_per_actor} envs per actor, rollouts of {local.ppo.rollout_steps} steps, "
-          f"{local.ppo.epochs} epochs x {local.ppo.minibatches} minibatches, {local.actor.rollouts_ahead} rollouts ahead"
-          f"{' (' + ', '.join(args.set) + ')' if args.set else ''}; {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}")
+          f"{local.ppo.epochs} epochs x {local.ppo.minibatches} minibatches; {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}")
     results = {}
     with tempfile.TemporaryDirectory(prefix="actgen-throughput-") as root:
         for mode in MODES:
-            results[mode.label] = figures = run_mode(mode, args.updates, Path(root), args.set)
+            results[mode.label] = figures = run_mode(mode, args.updates, Path(root))
             print(f"  {mode.label:24s} done in {figures.wall_seconds:5.1f} s", flush=True)
     print()
     print(f"{'mode':24s} {'steps/s':>9s} {'update s/1k':>11s} {'delivery ms':>11s} {'pickup ms':>9s} {'lag':>5s} "

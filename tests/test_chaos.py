@@ -27,6 +27,7 @@ CHAOS_OVERRIDES = (
     "embedding.method=ground_truth",  # the policy's learning is what a fault could spoil
     "actor.envs_per_actor=16",
     "ppo.rollout_steps=128",
+    "actor.rollouts_per_version=1",  # as the local preset: with two, half the rollouts go stale on 2 cores
     "ppo.total_env_steps=4500000",  # about 16 minutes at the 4,800 env steps/s of 2 actors on 2 cores
     "ppo.lr_env_steps=4500000",
     "learner.checkpoint_every=5",

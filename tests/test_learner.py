@@ -11,7 +11,7 @@ import torch
 from actgen.errors import UserError
 from actgen.policy.utility import log_prob_and_entropy
 from actgen.ppo.learner import PPOLearner, load_checkpoint_state
-from actgen.ppo.rollout import Rollout, RolloutPacer
+from actgen.ppo.rollout import Rollout
 from actgen.ppo.update import linear_lr
 from rl_helpers import Actor, ground_truth_table, policy_for, policy_tensors, smoke_config
 
@@ -245,38 +245,3 @@ def test_the_observation_normaliser_learns_the_statistics_of_the_encoded_observa
     onehot = (codes[:, :, None] == np.arange(learner.policy.onehot_codes)).reshape(len(codes), -1)
     np.testing.assert_allclose(learner.policy.obs_norm.mean.numpy(), onehot.mean(axis=0), atol=1e-12)
     assert learner.policy.obs_norm.mean.shape == (81 * 12,)
-
-
-def collect_all(pacer: RolloutPacer) -> int:
-    collected = 0
-    while pacer.may_collect():
-        pacer.collected()
-        collected += 1
-    return collected
-
-
-def test_an_actor_two_rollouts_ahead_collects_one_rollout_per_new_version_after_its_first_two():
-    pacer = RolloutPacer(ahead=2)
-    pacer.adopt(-1, 0)
-    assert collect_all(pacer) == 2  # the second one while the learner trains on the first
-    for version in range(1, 4):
-        pacer.adopt(version - 1, version)
-        assert collect_all(pacer) == 1
-
-
-def test_turns_do_not_pile_up_while_an_actor_is_slow():
-    pacer = RolloutPacer(ahead=2)
-    pacer.adopt(-1, 0)
-    pacer.collected()
-    pacer.adopt(0, 40)  # the other actor fed 40 updates meanwhile
-    assert collect_all(pacer) == 2
-
-
-def test_an_actor_one_rollout_ahead_waits_for_every_version_and_a_restarted_learner_gives_fresh_turns():
-    pacer = RolloutPacer(ahead=1)
-    pacer.adopt(-1, 0)
-    assert collect_all(pacer) == 1
-    pacer.adopt(0, 3)
-    assert collect_all(pacer) == 1
-    pacer.adopt(-1, 7)  # a new learner incarnation's first weights
-    assert collect_all(pacer) == 1

@@ -108,28 +108,3 @@ class RolloutCollector:
         )
         self.sequence += 1
         return rollout, episodes
-
-
-class RolloutPacer:
-    """How many rollouts an actor may collect before it needs newer weights (its turns).
-
-    Each newer weights version the learner publishes gives one turn, and an actor holds at most
-    `ahead` turns, so a slow actor cannot save up turns and later flood the learner with rollouts
-    that would go stale. It gets all `ahead` turns with a learner's first weights. With `ahead` 2
-    an actor collects its next rollout while the learner trains on its last one, at a lag of one
-    version; with 1 it waits for every version.
-    """
-
-    def __init__(self, ahead: int):
-        self.ahead = ahead
-        self.turns = 0
-
-    def adopt(self, previous_version: int, version: int) -> None:
-        """Newer weights were taken: `previous_version` is -1 for a learner's first weights."""
-        self.turns = self.ahead if previous_version < 0 else min(self.ahead, self.turns + version - previous_version)
-
-    def may_collect(self) -> bool:
-        return self.turns > 0
-
-    def collected(self) -> None:
-        self.turns -= 1

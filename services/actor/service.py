@@ -18,7 +18,7 @@ from actgen.envs.suite import get_suite
 from actgen.envs.vector import EpisodeSummary
 from actgen.policy.agent import Agent
 from actgen.policy.build import make_policy, policy_embeddings
-from actgen.ppo.rollout import RolloutCollector, RolloutPacer
+from actgen.ppo.rollout import RolloutCollector
 from services.common import LearnerWeights, fetch_embeddings
 
 
@@ -46,7 +46,6 @@ class ActorService:
         self.learner = LearnerWeights(node, self.model_id, {name: tensor.numpy() for name, tensor in self.agent.policy.state_dict().items()})
         self.weights = node.inbox(node.keys.weights, schemas.WEIGHTS, capacity=2, latest_only=True)
         self.version, self.final, self.latency = -1, False, 0.0
-        self.pacer = RolloutPacer(1 if run.learner.sync else run.actor.rollouts_ahead)
         latest = node.wait_for(self.learner.fetch, "weights")
         if latest is None:
             return
@@ -60,6 +59,8 @@ class ActorService:
         episodes = node.publisher(node.keys.episodes(self.instance))
         self.frames = node.publisher(node.keys.frames(self.instance))
         self.steps_taken = 0
+        per_version = 1 if self.run_config.learner.sync else self.run_config.actor.rollouts_per_version
+        self.collected_version, collected = -1, 0
         started, steps = time.perf_counter(), 0
         while not node.check_stop():
             if not self._pick_up_weights(ask=time.monotonic() - self.adopted_at > self.run_config.actor.weights_refetch_seconds):
@@ -68,11 +69,12 @@ class ActorService:
                 continue
             if self.final:
                 break
-            if not self.pacer.may_collect():
+            if self.version == self.collected_version and collected >= per_version:
                 time.sleep(POLL_SECONDS)
                 continue
             rollout, finished = collector.collect(self._act, self.version, self.model_id)
-            self.pacer.collected()
+            collected = collected + 1 if rollout.version == self.collected_version else 1
+            self.collected_version = rollout.version
             rollouts.put(encode(schemas.ROLLOUT, {**rollout.to_body(), "incarnation": self.learner.incarnation}))
             for episode in finished:
                 episodes.put(encode(schemas.EPISODE, self._episode_body(episode)))
@@ -102,7 +104,7 @@ class ActorService:
             if latest is None:
                 return False
             if latest["incarnation"] != previous:
-                self.version = -1
+                self.version = self.collected_version = -1
             offered.append(latest)
         offered += [body for _, body in self.weights.drain(self.learner.context(current_version=self.version))]
         for body in offered:
@@ -111,7 +113,6 @@ class ActorService:
         return True
 
     def _adopt(self, body: dict) -> None:
-        self.pacer.adopt(self.version, body["version"])
         self.adopted_at = time.monotonic()
         self.agent.load_weights(body["tensors"])
         self.version = body["version"]
