@@ -9,9 +9,10 @@ turn with the current weights and the learner updates on them, so every update i
 seed gives the same curve on any machine. It prints the validation success every
 `evaluator.every_versions` versions, then the final version's train / validation / test success
 with 95% intervals, and saves the learner's checkpoint in `--run` (so that
-`benchmarks/gridworld_layouts.py --run DIR --weights latest` can break its success down). It takes a core where `deploy/local.sh` takes two, so two settings can run
-side by side; a curve here matches the distributed run's only roughly (that one trains at a small,
-varying lag). Figures are printed, never asserted.
+`benchmarks/gridworld_layouts.py --run DIR --weights latest` can break its success down). It
+takes a core where `deploy/local.sh` takes two, so two settings can run side by side; a curve
+here matches the distributed run's only roughly (that one trains at a small, varying lag).
+Figures are printed, never asserted.
 """
 
 from __future__ import annotations
