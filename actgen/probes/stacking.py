@@ -62,6 +62,15 @@ def shape_views(shape_ids: np.ndarray, image_size: int, views: int, seed: int) -
     return images
 
 
+def check_rendering(image_size: int) -> None:
+    """Render one view here, so that a machine that cannot render fails once, in this process.
+
+    Otherwise each spawned dataset worker fails on its own, printing over the one clear error.
+    """
+    shape_views(np.zeros(1, dtype=np.int64), image_size, views=1, seed=0)
+
+
 def generate_datasets(config: StackingDatasetConfig, seed: int, directory: Path, progress: bool = True) -> ActionDataset:
+    check_rendering(config.image_size)
     chunk = partial(shape_views, image_size=config.image_size, views=config.views_per_shape, seed=seed)
     return generate(directory, manifest(config, seed), chunk, workers=config.workers, progress=progress)

@@ -50,6 +50,7 @@ def test_a_backend_that_cannot_render_is_a_one_line_user_error(tmp_path):
     environment = {**os.environ, "MUJOCO_GL": "glfw", "DISPLAY": ""}
     command = ["-m", "actgen.cli", "datasets", "--env", "stacking", "--preset", "smoke", "--run", str(tmp_path), "--quiet"]
     done = subprocess.run([sys.executable, *command], env=environment, capture_output=True, text=True, timeout=120)
-    assert done.returncode == 2
-    (message,) = [line for line in done.stderr.splitlines() if line.startswith("actgen: error:")]
-    assert "cannot render with MuJoCo's glfw OpenGL backend" in message
+    assert done.returncode == 2, done.stderr
+    messages = [line for line in done.stderr.splitlines() if line.startswith("actgen: error:")]
+    assert len(messages) == 1, done.stderr
+    assert "cannot render with MuJoCo's glfw OpenGL backend" in messages[0]
