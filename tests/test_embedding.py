@@ -3,13 +3,15 @@ the embeddings file holds what the spec says."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
 
 from actgen.config import EmbeddingConfig
 from actgen.embedding.clusters import equal_size_clusters
-from actgen.embedding.codecs import GaussianFeatures
+from actgen.embedding.codecs import GaussianDisplacements, GaussianFeatures
 from actgen.embedding.hvae import HierarchicalVAE
 from actgen.embedding.table import EmbeddingTable
 from actgen.embedding.train import EmbedderTrainer
@@ -49,6 +51,25 @@ def test_hvae_loss_falls_on_a_tiny_dataset(tmp_path):
     EmbedderTrainer(model, data, config, hierarchical=True, seed=0, checkpoint=tmp_path / "checkpoint.pt", fingerprint="test").run(progress=False)
     after = loss()
     assert after < 0.5 * before, (before, after)  # 101 -> 46 here
+
+
+def test_displacement_inputs_are_the_trajectory_less_its_start_over_the_scale():
+    codec = GaussianDisplacements(scale=np.array([5.0, 5.0], dtype=np.float32))
+    trajectory = torch.tensor([[40.0, 12.0], [41.0, 12.0], [41.0, 13.0], [40.0, 13.0]])
+    expected = torch.tensor([[0.0, 0.0], [0.2, 0.0], [0.2, 0.2], [0.0, 0.2]])
+    torch.testing.assert_close(codec.inputs(trajectory), expected)
+    torch.testing.assert_close(codec.inputs(trajectory + 25.0), expected)
+
+
+def test_displacement_likelihood_scores_the_predicted_displacements_by_hand():
+    codec = GaussianDisplacements(scale=np.array([5.0, 5.0], dtype=np.float32))  # log-variances start at 0
+    trajectory = torch.tensor([[40.0, 12.0], [41.0, 12.0], [41.0, 14.0]])
+    prediction = torch.tensor([[0.2, 0.0], [0.2, 0.2]])  # (1, 0) then (1, 1) cells from the start
+    errors = torch.tensor([0.0, 0.0, 0.0, 1.0])  # the second step is one cell further in y
+    by_hand = float((-0.5 * (errors**2 + math.log(2 * math.pi))).sum())
+    with torch.no_grad():
+        assert float(codec.log_likelihood(prediction, trajectory)) == pytest.approx(by_hand)
+        assert float(codec.log_likelihood(prediction, trajectory - 7.0)) == pytest.approx(by_hand)
 
 
 def test_action_embedding_ignores_the_order_of_the_dataset():

@@ -82,3 +82,27 @@ class GaussianFeatures(SampleCodec):
 
     def feedback(self, prediction: torch.Tensor) -> torch.Tensor:
         return prediction
+
+
+class GaussianDisplacements(GaussianFeatures):
+    """Trajectories as displacements from their first step, under the same Gaussian.
+
+    Where a trajectory starts says nothing about the action, and in absolute coordinates it
+    drowns what the action does: on an 80-cell grid scaled to [-1, 1] one move is 0.025 of the
+    input; scaled by the longest displacement it is a step of the input's own size.
+    """
+
+    def __init__(self, scale: np.ndarray):
+        super().__init__(offset=np.zeros_like(scale), scale=scale)
+
+    def inputs(self, raw: torch.Tensor) -> torch.Tensor:
+        return super().inputs(displacements(raw))
+
+    def log_likelihood(self, prediction: torch.Tensor, raw: torch.Tensor) -> torch.Tensor:
+        return super().log_likelihood(prediction, displacements(raw))
+
+
+def displacements(raw: torch.Tensor) -> torch.Tensor:
+    """Trajectories [..., T, features] less their first step."""
+    positions = raw.float()
+    return positions - positions[..., :1, :]

@@ -26,6 +26,6 @@ class GridworldConfig(Section):
     """The paper's split of the actions (512 / 256 / 256), or a random one seeded by the run."""
     max_steps: int = 50
     """Primitive moves before the episode is truncated (10 macro-actions)."""
-    encoding: Literal["onehot", "xy"] = "onehot"
-    """How the embedder sees a trajectory: two 80-way one-hots per state, or raw (x, y)."""
+    encoding: Literal["onehot", "xy", "displacement"] = "onehot"
+    """How the embedder sees a trajectory: two 80-way one-hots per state, raw (x, y), or (x, y) less the start."""
     dataset: GridDatasetConfig = GridDatasetConfig()

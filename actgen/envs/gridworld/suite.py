@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 
 from actgen.config import RunConfig
-from actgen.embedding.codecs import GaussianFeatures, OneHotCoordinates, SampleCodec
+from actgen.embedding.codecs import GaussianDisplacements, GaussianFeatures, OneHotCoordinates, SampleCodec
 from actgen.embedding.quality import linear_probe_r2, nearest_neighbour_agreement
 from actgen.envs.action_sets import ActionSetSampler
-from actgen.envs.gridworld.dynamics import DIRECTION_DELTAS, NUM_ACTIONS, macro_moves
+from actgen.envs.gridworld.dynamics import DIRECTION_DELTAS, MOVES_PER_ACTION, NUM_ACTIONS, macro_moves
 from actgen.envs.gridworld.env import GridworldVector
 from actgen.envs.suite import EnvSuite
 from actgen.probes import gridworld as probes
@@ -50,6 +50,8 @@ class GridworldSuite(EnvSuite):
         size = run.gridworld.dataset.grid_size
         if run.gridworld.encoding == "onehot":
             return OneHotCoordinates(coordinates=2, classes=size)
+        if run.gridworld.encoding == "displacement":
+            return GaussianDisplacements(scale=np.full(2, MOVES_PER_ACTION, dtype=np.float32))
         centre = np.full(2, (size - 1) / 2, dtype=np.float32)
         return GaussianFeatures(offset=centre, scale=centre)
 
