@@ -131,7 +131,7 @@ class LearnerConfig(Section):
     checkpoint_every: int = 10
     """Versions between checkpoints."""
     rollouts_per_update: int = 0
-    """Rollouts in one PPO batch (0: one per actor)."""
+    """Rollouts in one PPO batch (0: one per live actor, at most `actor.actors`)."""
     sync: bool = False
     """Wait for a rollout of the current version from every live actor: no policy lag."""
     torch_threads: int = 1

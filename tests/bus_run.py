@@ -35,6 +35,7 @@ SHARED_RUN_OVERRIDES = (
     "embedding.method=ground_truth",  # the embedder is not what these tests train
     "ppo.total_env_steps=100000000",  # the tests end the run with a `finish` on the control key
     "learner.checkpoint_every=1",
+    "actor.rollouts_per_version=1",  # as in the local presets: with one actor hung, the other alone fills each batch
     "bus.lease_ms=1000",  # a stopped process loses its liveliness token after a second
     "supervision.backoff_seconds=0.5",
     "supervision.absence_grace_seconds=3",

@@ -68,12 +68,13 @@ class LearnerService:
             alive = actors.poll()
             if self.node.finish_requested and not self.finished_early and not self.learner.finished:
                 self._finish_early()
-            if self._finished() or not self._batch_ready(actors):
+            batch_rollouts = self._batch_rollouts(alive)
+            if self._finished() or not self._batch_ready(actors, batch_rollouts):
                 self.node.publish_new_rejections(self.learner.version)
                 time.sleep(POLL_SECONDS)
                 continue
             update_started = time.perf_counter()
-            report = self.learner.update(self._batch_rollouts())
+            report = self.learner.update(batch_rollouts)
             update_seconds = time.perf_counter() - update_started
             if report.version % self.run_config.learner.checkpoint_every == 0 or self._finished():
                 self.learner.save_checkpoint(self.checkpoint)
@@ -91,7 +92,7 @@ class LearnerService:
         self.learner.save_checkpoint(self.checkpoint)
         self._publish_weights()
 
-    def _batch_ready(self, actors: Liveliness) -> bool:
+    def _batch_ready(self, actors: Liveliness, batch_rollouts: int | None) -> bool:
         if self.run_config.learner.sync:
             # Every configured actor, less those that have gone and not come back; a token of an
             # actor that has never delivered a rollout (a stranger's, say) is not waited for.
@@ -99,13 +100,17 @@ class LearnerService:
             expected = self.run_config.actor.actors - len((set(actors.departed) - actors.alive) & self.producers)
             waited_for = actors.alive & self.producers
             return bool(waited_for | current) and waited_for <= current and len(current) >= expected
-        return len(self.learner.pending) >= self._batch_rollouts()
+        return len(self.learner.pending) >= batch_rollouts
 
-    def _batch_rollouts(self) -> int | None:
-        """Rollouts per update: a fixed number, or (in sync mode) all those of the current version."""
+    def _batch_rollouts(self, alive: set[str]) -> int | None:
+        """Rollouts per update: a fixed number; by default one per live actor, at most one per
+        configured actor (an actor that may collect only one rollout per version could otherwise
+        never fill the batch of a hung one); in sync mode all those of the current version."""
         if self.run_config.learner.sync:
             return None
-        return self.run_config.learner.rollouts_per_update or self.run_config.actor.actors
+        if self.run_config.learner.rollouts_per_update:
+            return self.run_config.learner.rollouts_per_update
+        return max(1, min(self.run_config.actor.actors, len(alive)))
 
     def _rollout_context(self) -> Context:
         return Context(
