@@ -89,7 +89,7 @@ class GaussianDisplacements(GaussianFeatures):
 
     Where a trajectory starts says nothing about the action, and in absolute coordinates it
     drowns what the action does: on an 80-cell grid scaled to [-1, 1] one move is 0.025 of the
-    input; scaled by the longest displacement it is a step of the input's own size.
+    input, while displacements scaled by their largest possible size keep it a step of order one.
     """
 
     def __init__(self, scale: np.ndarray):
