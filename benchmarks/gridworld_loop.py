@@ -26,7 +26,6 @@ import torch
 
 from actgen.config import load_config
 from actgen.embedding.pipeline import build_embeddings
-from actgen.envs.action_sets import training_sampler
 from actgen.envs.gridworld.suite import SUITE
 from actgen.policy.agent import Agent
 from actgen.policy.build import make_policy, policy_embeddings
@@ -50,11 +49,9 @@ def main() -> None:
     prepare_run_dir(args.run, run)
     table = build_embeddings(run, args.run, progress=False)
     embeddings = policy_embeddings(run, table)
-    train = table.splits.train
     collectors, agents = [], []
     for index in range(run.actor.actors):
-        sampler = training_sampler(run.sampling.mode, train, table.cluster[train], run.sampling.set_size, run.sampling.cluster_fraction)
-        env = SUITE.make_vector_env(run, run.actor.envs_per_actor, sampler)
+        env = SUITE.make_training_env(run, table, run.actor.envs_per_actor)
         collectors.append(RolloutCollector(env, run.ppo.rollout_steps, f"actor-{index}", run.seed * 100 + index))
         agents.append(Agent(make_policy(run, env, table.dim), embeddings, torch.device("cpu"), run.seed * 10 + index))
     learner = PPOLearner(make_policy(run, collectors[0].env, table.dim), torch.as_tensor(embeddings), run, torch.device("cpu"))

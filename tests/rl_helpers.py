@@ -14,7 +14,6 @@ import torch
 
 from actgen.config import RunConfig, load_config
 from actgen.embedding.table import EmbeddingTable
-from actgen.envs.action_sets import training_sampler
 from actgen.envs.gridworld.suite import SUITE, ground_truth_features
 from actgen.envs.vector import EpisodeSummary, VectorEnv
 from actgen.policy.agent import Agent
@@ -39,9 +38,7 @@ def ground_truth_table(run: RunConfig) -> EmbeddingTable:
 
 
 def training_env(run: RunConfig, table: EmbeddingTable, num_envs: int | None = None) -> VectorEnv:
-    sampling = run.sampling
-    sampler = training_sampler(sampling.mode, table.splits.train, table.cluster[table.splits.train], sampling.set_size, sampling.cluster_fraction)
-    return SUITE.make_vector_env(run, num_envs or run.actor.envs_per_actor, sampler)
+    return SUITE.make_training_env(run, table, num_envs or run.actor.envs_per_actor)
 
 
 def policy_for(run: RunConfig, table: EmbeddingTable) -> UtilityPolicy:

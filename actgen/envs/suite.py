@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from actgen.envs.action_sets import ActionSetSampler
+from actgen.envs.action_sets import ActionSetSampler, training_sampler
 from actgen.envs.vector import VectorEnv
 from actgen.errors import UserError
 from actgen.splits import Splits
@@ -22,6 +22,7 @@ from actgen.splits import Splits
 if TYPE_CHECKING:
     from actgen.config import RunConfig
     from actgen.embedding.codecs import SampleCodec
+    from actgen.embedding.table import EmbeddingTable
     from actgen.probes.store import ActionDataset
 
 SUITES = {
@@ -57,6 +58,12 @@ class EnvSuite(ABC):
     @abstractmethod
     def make_vector_env(self, run: RunConfig, num_envs: int, sampler: ActionSetSampler) -> VectorEnv:
         """`num_envs` environments whose episodes draw their action sets from `sampler`."""
+
+    def make_training_env(self, run: RunConfig, table: EmbeddingTable, num_envs: int) -> VectorEnv:
+        """`num_envs` environments whose episodes draw their sets from the training actions, as `run.sampling` says."""
+        train, sampling = table.splits.train, run.sampling
+        sampler = training_sampler(sampling.mode, train, table.cluster[train], sampling.set_size, sampling.cluster_fraction)
+        return self.make_vector_env(run, num_envs, sampler)
 
     def sample_codec(self, run: RunConfig, dataset: ActionDataset, train_ids: np.ndarray) -> SampleCodec:
         """How the learned embedders read this env's dataset samples (any statistics it needs

@@ -13,7 +13,6 @@ from actgen.bus.codec import encode
 from actgen.bus.node import POLL_SECONDS, Node
 from actgen.config import RunConfig
 from actgen.devices import resolve_device
-from actgen.envs.action_sets import training_sampler
 from actgen.envs.suite import get_suite
 from actgen.envs.vector import EpisodeSummary
 from actgen.policy.agent import Agent
@@ -37,9 +36,7 @@ class ActorService:
         table = fetch_embeddings(node, suite.num_actions)
         if table is None:
             return
-        splits = table.splits
-        sampler = training_sampler(run.sampling.mode, splits.train, table.cluster[splits.train], run.sampling.set_size, run.sampling.cluster_fraction)
-        self.env = suite.make_vector_env(run, run.actor.envs_per_actor, sampler)
+        self.env = suite.make_training_env(run, table, run.actor.envs_per_actor)
         seed = actor_seed(run.seed, self.instance)
         self.agent = Agent(make_policy(run, self.env, table.dim), policy_embeddings(run, table), resolve_device("cpu"), seed)
         self.model_id = table.model_id
