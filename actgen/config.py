@@ -87,6 +87,10 @@ class PPOConfig(Section):
     rollout_steps: int = 512
     gamma: float = 0.99
     gae_lambda: float = 0.95
+    bootstrap_truncation: bool = True
+    """Where the time limit truncates an episode, its return is completed with the critic's value of
+    the last observation. False ends the return there, as a termination does (the reference's
+    `use_proper_time_limits` False): running out of time then earns nothing."""
     clip: float = 0.1
     value_clip: float = 0.1
     epochs: int = 4

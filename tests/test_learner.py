@@ -146,6 +146,16 @@ def test_returns_bootstrap_truncations_from_the_truncated_observation_and_not_te
     np.testing.assert_allclose(returns[rollout.terminated], rollout.reward[rollout.terminated], rtol=1e-5, atol=1e-6)
 
 
+def test_without_truncation_bootstrap_a_truncated_return_ends_with_its_last_reward(run, table):
+    ppo = run.ppo.model_copy(update={"normalize_rewards": False, "bootstrap_truncation": False})
+    config = run.model_copy(update={"ppo": ppo})
+    rollout, _ = Actor(config, table).collect()
+    assert rollout.truncated.any(), "the rollout needs a truncation"
+    returns = new_learner(config, table)._batch([rollout]).returns.view(rollout.reward.shape).numpy()
+    ended = rollout.truncated | rollout.terminated
+    np.testing.assert_allclose(returns[ended], rollout.reward[ended], rtol=1e-5, atol=1e-6)
+
+
 def test_an_update_does_not_depend_on_the_order_rollouts_arrived_in(run, table):
     rollouts = [Actor(run, table, f"actor-{i}", seed=i).collect()[0] for i in range(2)]
     results = []

@@ -116,7 +116,8 @@ class PPOLearner:
         if self.config.normalize_rewards:
             reward = self.reward_scaler.scale(rollout.actor, reward, rollout.terminated | rollout.truncated)
         reached = next_values(value, last_value, rollout.truncated, truncated_value)
-        advantage = advantages(reward, value, reached, rollout.terminated, rollout.truncated, self.config.gamma, self.config.gae_lambda)
+        ended = rollout.terminated if self.config.bootstrap_truncation else rollout.terminated | rollout.truncated
+        advantage = advantages(reward, value, reached, ended, rollout.truncated, self.config.gamma, self.config.gae_lambda)
         return Batch(
             obs=obs,
             action_sets=self._tensor(rollout.action_sets()).flatten(0, 1),
