@@ -11,7 +11,7 @@ import torch
 
 from actgen.config import EmbeddingConfig
 from actgen.embedding.clusters import equal_size_clusters
-from actgen.embedding.codecs import GaussianDisplacements, GaussianFeatures
+from actgen.embedding.codecs import GaussianDisplacements, GaussianFeatures, GaussianMoves
 from actgen.embedding.hvae import HierarchicalVAE
 from actgen.embedding.table import EmbeddingTable
 from actgen.embedding.train import EmbedderTrainer
@@ -66,6 +66,25 @@ def test_displacement_likelihood_scores_the_predicted_displacements_by_hand():
     trajectory = torch.tensor([[40.0, 12.0], [41.0, 12.0], [41.0, 14.0]])
     prediction = torch.tensor([[0.2, 0.0], [0.2, 0.2]])  # (1, 0) then (1, 1) cells from the start
     errors = torch.tensor([0.0, 0.0, 0.0, 1.0])  # the second step is one cell further in y
+    by_hand = float((-0.5 * (errors**2 + math.log(2 * math.pi))).sum())
+    with torch.no_grad():
+        assert float(codec.log_likelihood(prediction, trajectory)) == pytest.approx(by_hand)
+        assert float(codec.log_likelihood(prediction, trajectory - 7.0)) == pytest.approx(by_hand)
+
+
+def test_move_inputs_are_each_steps_change_from_the_step_before():
+    codec = GaussianMoves(scale=np.ones(2, dtype=np.float32))
+    trajectory = torch.tensor([[40.0, 12.0], [41.0, 12.0], [41.0, 13.0], [41.0, 13.0], [40.0, 13.0]])  # E, S, into a wall, W
+    expected = torch.tensor([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [0.0, 0.0], [-1.0, 0.0]])
+    torch.testing.assert_close(codec.inputs(trajectory), expected)
+    torch.testing.assert_close(codec.inputs(trajectory + 25.0), expected)
+
+
+def test_move_likelihood_scores_the_predicted_changes_by_hand():
+    codec = GaussianMoves(scale=np.ones(2, dtype=np.float32))  # log-variances start at 0
+    trajectory = torch.tensor([[40.0, 12.0], [41.0, 12.0], [41.0, 14.0]])  # (1, 0), then (0, 2)
+    prediction = torch.tensor([[1.0, 0.0], [0.0, 1.0]])
+    errors = torch.tensor([0.0, 0.0, 0.0, 1.0])  # the second change is one cell larger in y
     by_hand = float((-0.5 * (errors**2 + math.log(2 * math.pi))).sum())
     with torch.no_grad():
         assert float(codec.log_likelihood(prediction, trajectory)) == pytest.approx(by_hand)

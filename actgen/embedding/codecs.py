@@ -71,11 +71,15 @@ class GaussianFeatures(SampleCodec):
         self.register_buffer("scale", torch.tensor(scale, dtype=torch.float32))
         self.logvar = nn.Parameter(torch.zeros(self.features))
 
+    def view(self, raw: torch.Tensor) -> torch.Tensor:
+        """The trajectories [..., T, features] as this codec reads them, in the data's units."""
+        return raw.float()
+
     def inputs(self, raw: torch.Tensor) -> torch.Tensor:
-        return (raw.float() - self.offset) / self.scale
+        return (self.view(raw) - self.offset) / self.scale
 
     def log_likelihood(self, prediction: torch.Tensor, raw: torch.Tensor) -> torch.Tensor:
-        error = raw[..., 1:, :].float() - (prediction * self.scale + self.offset)
+        error = self.view(raw)[..., 1:, :] - (prediction * self.scale + self.offset)
         logvar = self.logvar.clamp(*LOGVAR_RANGE)
         log_density = -0.5 * (error**2 * torch.exp(-logvar) + logvar + math.log(2 * math.pi))
         return log_density.sum(dim=(-2, -1))
@@ -95,14 +99,33 @@ class GaussianDisplacements(GaussianFeatures):
     def __init__(self, scale: np.ndarray):
         super().__init__(offset=np.zeros_like(scale), scale=scale)
 
-    def inputs(self, raw: torch.Tensor) -> torch.Tensor:
-        return super().inputs(displacements(raw))
+    def view(self, raw: torch.Tensor) -> torch.Tensor:
+        return displacements(raw)
 
-    def log_likelihood(self, prediction: torch.Tensor, raw: torch.Tensor) -> torch.Tensor:
-        return super().log_likelihood(prediction, displacements(raw))
+
+class GaussianMoves(GaussianFeatures):
+    """Trajectories as the change of each step from the one before (zero for the first), under
+    the same Gaussian.
+
+    A displacement from the start sums every move made so far, so the order of the moves is
+    spread over all the later steps; the change of one step is what that step's move did (a
+    move into a wall changes nothing), and each step says one thing.
+    """
+
+    def __init__(self, scale: np.ndarray):
+        super().__init__(offset=np.zeros_like(scale), scale=scale)
+
+    def view(self, raw: torch.Tensor) -> torch.Tensor:
+        return step_changes(raw)
 
 
 def displacements(raw: torch.Tensor) -> torch.Tensor:
     """Trajectories [..., T, features] less their first step."""
     positions = raw.float()
     return positions - positions[..., :1, :]
+
+
+def step_changes(raw: torch.Tensor) -> torch.Tensor:
+    """Trajectories [..., T, features] as the change of each step from the one before, the first zero."""
+    positions = raw.float()
+    return torch.cat([torch.zeros_like(positions[..., :1, :]), positions.diff(dim=-2)], dim=-2)

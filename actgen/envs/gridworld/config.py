@@ -26,6 +26,7 @@ class GridworldConfig(Section):
     """The paper's split of the actions (512 / 256 / 256), or a random one seeded by the run."""
     max_steps: int = 50
     """Primitive moves before the episode is truncated (10 macro-actions)."""
-    encoding: Literal["onehot", "xy", "displacement"] = "onehot"
-    """How the embedder sees a trajectory: two 80-way one-hots per state, raw (x, y), or (x, y) less the start."""
+    encoding: Literal["onehot", "xy", "displacement", "moves"] = "onehot"
+    """How the embedder sees a trajectory: two 80-way one-hots per state, raw (x, y), (x, y) less
+    the start, or each step's change of (x, y) from the step before."""
     dataset: GridDatasetConfig = GridDatasetConfig()

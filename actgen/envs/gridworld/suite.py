@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from actgen.config import RunConfig
-from actgen.embedding.codecs import GaussianDisplacements, GaussianFeatures, OneHotCoordinates, SampleCodec
+from actgen.embedding.codecs import GaussianDisplacements, GaussianFeatures, GaussianMoves, OneHotCoordinates, SampleCodec
 from actgen.embedding.quality import linear_probe_r2, nearest_neighbour_agreement
 from actgen.envs.action_sets import ActionSetSampler
 from actgen.envs.gridworld.dynamics import DIRECTION_DELTAS, MOVES_PER_ACTION, NUM_ACTIONS, macro_moves
@@ -52,6 +52,8 @@ class GridworldSuite(EnvSuite):
             return OneHotCoordinates(coordinates=2, classes=size)
         if run.gridworld.encoding == "displacement":
             return GaussianDisplacements(scale=np.full(2, MOVES_PER_ACTION, dtype=np.float32))
+        if run.gridworld.encoding == "moves":
+            return GaussianMoves(scale=np.ones(2, dtype=np.float32))
         centre = np.full(2, (size - 1) / 2, dtype=np.float32)
         return GaussianFeatures(offset=centre, scale=centre)
 
