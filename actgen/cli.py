@@ -7,6 +7,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+from actgen.envs.registry import env_help
 from actgen.errors import UserError
 
 Command = Callable[[argparse.Namespace], int]
@@ -68,7 +69,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _add_run_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--env", required=True, help="gridworld, recommender, create or stacking")
+    parser.add_argument("--env", required=True, metavar="ENV", help=env_help())
     parser.add_argument("--preset", default="local", help="smoke, local or paper (default: local)")
     parser.add_argument("--run", required=True, type=Path, metavar="DIR", help="the run directory (created if needed)")
     parser.add_argument("--seed", type=int, default=None, help="the run's seed (default: the preset's)")
@@ -77,11 +78,15 @@ def _add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
-def _prepare_run(args: argparse.Namespace):
+def _prepare_run(args: argparse.Namespace, check: bool = False):
+    """The run's config, saved in its directory; with `check`, refused first if the env cannot run it."""
     from actgen.config import load_config
+    from actgen.envs.suite import get_suite
     from actgen.runs import prepare_run_dir
 
     config = load_config(args.env, args.preset, args.overrides, seed=args.seed)
+    if check:
+        get_suite(config.env).check(config)
     prepare_run_dir(args.run, config)
     return config
 
@@ -99,10 +104,11 @@ def _embed(args: argparse.Namespace) -> int:
     import torch
 
     from actgen.embedding.pipeline import build_embeddings
+    from actgen.envs.suite import get_suite
 
-    config = _prepare_run(args)
+    config = _prepare_run(args, check=True)
     torch.set_num_threads(config.embedding.torch_threads)
-    build_embeddings(config, args.run, progress=not args.quiet)
+    build_embeddings(config, get_suite(config.env), args.run, progress=not args.quiet)
     return 0
 
 

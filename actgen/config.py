@@ -14,16 +14,12 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import Field, NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt, ValidationError
+from pydantic import Field, NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt, ValidationError, create_model, model_validator
 
-from actgen.envs.create.config import CreateConfig
-from actgen.envs.gridworld.config import GridworldConfig
-from actgen.envs.recommender.config import RecommenderConfig
-from actgen.envs.stacking.config import StackingConfig
+from actgen.envs.registry import ENVS
 from actgen.errors import UserError
 from actgen.section import Section
 
-ENVS = ("gridworld", "recommender", "create", "stacking")
 PRESETS = ("smoke", "local", "paper")
 
 
@@ -206,15 +202,13 @@ class SupervisionConfig(Section):
     its session reconnects and its token comes back within seconds. A hung process's does not."""
 
 
-class RunConfig(Section):
-    env: Literal["gridworld", "recommender", "create", "stacking"]
+class RunSettings(Section):
+    """Everything of a run but its environment's section (`RunConfig` adds it)."""
+
+    env: str
+    """One of `actgen.envs.registry.ENVS`; the run's config holds that env's section only."""
     preset: str
     seed: int = 1
-
-    gridworld: GridworldConfig = GridworldConfig()
-    recommender: RecommenderConfig = RecommenderConfig()
-    create: CreateConfig = CreateConfig()
-    stacking: StackingConfig = StackingConfig()
 
     embedding: EmbeddingConfig = EmbeddingConfig()
     policy: PolicyConfig = PolicyConfig()
@@ -227,6 +221,20 @@ class RunConfig(Section):
     record: RecordConfig = RecordConfig()
     supervision: SupervisionConfig = SupervisionConfig()
 
+    @model_validator(mode="before")
+    @classmethod
+    def _own_env_section_only(cls, values: Any) -> Any:
+        """A known env, its section (defaults where absent), and no other env's section."""
+        if not isinstance(values, dict):
+            return values
+        env = values.get("env")
+        if env not in ENVS:
+            raise ValueError(f"unknown env {env!r}; choose one of: {', '.join(ENVS)}")
+        foreign = [name for name in ENVS if name != env and values.get(name) is not None]
+        if foreign:
+            raise ValueError(f"section {foreign[0]!r} configures the {foreign[0]} env, and this run's env is {env}")
+        return {**values, env: values.get(env) or {}}
+
     @property
     def method(self) -> str:
         """The method's name in results: the action representation, then the policy."""
@@ -236,7 +244,16 @@ class RunConfig(Section):
         return getattr(self, self.env)
 
     def to_json(self) -> str:
-        return self.model_dump_json(indent=2)
+        return self.model_dump_json(indent=2, exclude={name for name in ENVS if name != self.env})
+
+
+RunConfig = create_model(
+    "RunConfig",
+    __base__=RunSettings,
+    __doc__="A run's whole configuration: `RunSettings` and a section per env of the registry (only the run's own is set).",
+    __module__=__name__,
+    **{name: (entry.config | None, None) for name, entry in ENVS.items()},
+)
 
 
 def load_config(env: str, preset: str, overrides: list[str] = (), seed: int | None = None) -> RunConfig:
@@ -260,6 +277,9 @@ def load_saved_config(path: str | Path) -> RunConfig:
         raise UserError(f"no config at {path}: is it a run directory?") from None
     except (OSError, ValueError) as error:
         raise UserError(f"cannot read config {path}: {error}") from None
+    if isinstance(values, dict) and values.get("env") in ENVS:
+        # Configs saved before a run's config held only its own env's section hold every env's.
+        values = {name: value for name, value in values.items() if name not in ENVS or name == values["env"]}
     return _validate(values, str(path))
 
 
@@ -304,4 +324,5 @@ def _validate(values: dict[str, Any], origin: str) -> RunConfig:
     except ValidationError as error:
         first = error.errors()[0]
         where = ".".join(str(part) for part in first["loc"])
-        raise UserError(f"bad config ({origin}): {where}: {first['msg']}") from None
+        message = first["msg"].removeprefix("Value error, ")
+        raise UserError(f"bad config ({origin}): {where + ': ' if where else ''}{message}") from None

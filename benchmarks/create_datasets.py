@@ -16,8 +16,8 @@ import time
 import numpy as np
 
 from actgen.config import load_config
+from actgen.envs.create import datasets
 from actgen.envs.create.catalog import NUM_TOOLS
-from actgen.probes import create as probes
 from actgen.splits import reference_splits
 
 
@@ -25,9 +25,9 @@ def rate(kind: str, tool_ids: np.ndarray, samples: int) -> float:
     """Samples per second."""
     start = time.perf_counter()
     if kind == "state":
-        probes.state_samples(tool_ids, samples, seed=0)
+        datasets.state_samples(tool_ids, samples, seed=0)
     else:
-        probes.video_samples(tool_ids, samples, seed=0, resolution=48)
+        datasets.video_samples(tool_ids, samples, seed=0, resolution=48)
     return len(tool_ids) * samples / (time.perf_counter() - start)
 
 

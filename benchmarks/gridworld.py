@@ -20,12 +20,12 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-import actgen.envs  # noqa: F401  (registers actgen/Gridworld-v0)
 from actgen.config import load_config
+import actgen.envs  # noqa: F401  (registers actgen/Gridworld-v0)
 from actgen.envs.gridworld.config import GridDatasetConfig
+from actgen.envs.gridworld.datasets import generate_datasets
 from actgen.envs.gridworld.dynamics import NUM_ACTIONS
 from actgen.envs.gridworld.env import GridworldVector
-from actgen.probes.gridworld import generate_datasets
 
 VECTOR_SIZES = (1, 16, 256)
 BATCH_STEPS = 256

@@ -46,7 +46,7 @@ def main() -> None:
     version, tensors = load_policy_weights(args.run, args.weights)
     sampler = UniformSets(table.splits.ids(args.split), config.sampling.eval_set_size)
     env = SUITE.make_vector_env(config, args.envs, sampler)
-    agent = Agent(make_policy(config, env, table.dim), policy_embeddings(config, table), torch.device("cpu"), args.seed,
+    agent = Agent(make_policy(config, SUITE.spec(config), table.dim), policy_embeddings(config, table), torch.device("cpu"), args.seed,
                   deterministic=config.evaluator.deterministic)
     agent.load_weights(tensors)
     outcomes = run_episodes(agent, env, args.episodes, args.seed)

@@ -47,14 +47,14 @@ def main() -> None:
     torch.set_num_threads(1)
     run = load_config("gridworld", "local", args.set, seed=args.seed)
     prepare_run_dir(args.run, run)
-    table = build_embeddings(run, args.run, progress=False)
+    table = build_embeddings(run, SUITE, args.run, progress=False)
     embeddings = policy_embeddings(run, table)
     collectors, agents = [], []
     for index in range(run.actor.actors):
         env = SUITE.make_training_env(run, table, run.actor.envs_per_actor)
         collectors.append(RolloutCollector(env, run.ppo.rollout_steps, f"actor-{index}", run.seed * 100 + index))
-        agents.append(Agent(make_policy(run, env, table.dim), embeddings, torch.device("cpu"), run.seed * 10 + index))
-    learner = PPOLearner(make_policy(run, collectors[0].env, table.dim), torch.as_tensor(embeddings), run, torch.device("cpu"))
+        agents.append(Agent(make_policy(run, SUITE.spec(run), table.dim), embeddings, torch.device("cpu"), run.seed * 10 + index))
+    learner = PPOLearner(make_policy(run, SUITE.spec(run), table.dim), torch.as_tensor(embeddings), run, torch.device("cpu"))
     evaluator = SplitEvaluator(run, table)
     scores: list[float] = []
     started = time.perf_counter()

@@ -21,7 +21,7 @@ import numpy as np
 from actgen.cli import main as actgen
 from actgen.config import load_config
 from actgen.envs.stacking import gl
-from actgen.probes.stacking import shape_views
+from actgen.envs.stacking.datasets import shape_views
 
 
 def main() -> None:

@@ -42,7 +42,7 @@ def training_env(run: RunConfig, table: EmbeddingTable, num_envs: int | None = N
 
 
 def policy_for(run: RunConfig, table: EmbeddingTable) -> UtilityPolicy:
-    return make_policy(run, training_env(run, table, 1), table.dim)
+    return make_policy(run, SUITE.spec(run), table.dim)
 
 
 def policy_tensors(policy: UtilityPolicy) -> dict[str, np.ndarray]:
@@ -55,7 +55,7 @@ class Actor:
 
     def __init__(self, run: RunConfig, table: EmbeddingTable, name: str = "actor-0", seed: int = 0, policy: UtilityPolicy | None = None):
         self.env = training_env(run, table)
-        self.agent = Agent(make_policy(run, self.env, table.dim), np.array(table.vectors), torch.device("cpu"), seed)
+        self.agent = Agent(make_policy(run, SUITE.spec(run), table.dim), np.array(table.vectors), torch.device("cpu"), seed)
         if policy is not None:
             self.agent.load_weights(policy_tensors(policy))
         self.collector = RolloutCollector(self.env, run.ppo.rollout_steps, name, seed)

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from actgen.probes.store import ActionDataset
+from actgen.datasets import ActionDataset
 
 SMALL = ["--set", "gridworld.dataset.trajectories_per_action=16"]
 USER_ERROR_EXIT = 2

@@ -55,8 +55,9 @@ def learner_and_rollouts(run: RunConfig, count: int) -> tuple[PPOLearner, list]:
     """A grid-world learner, and `count` rollouts collected with its initial policy."""
     embeddings = torch.from_numpy(ground_truth_features())
     env = get_suite("gridworld").make_vector_env(run, ENVS, UniformSets(np.arange(len(embeddings)), run.sampling.set_size))
-    policy = make_policy(run, env, embeddings.shape[1])
-    agent = Agent(make_policy(run, env, embeddings.shape[1]), embeddings.numpy(), torch.device("cpu"), seed=3)
+    spec = get_suite("gridworld").spec(run)
+    policy = make_policy(run, spec, embeddings.shape[1])
+    agent = Agent(make_policy(run, spec, embeddings.shape[1]), embeddings.numpy(), torch.device("cpu"), seed=3)
     agent.load_weights({name: tensor.numpy() for name, tensor in policy.state_dict().items()})
     collector = RolloutCollector(env, STEPS, "actor-0", seed=4)
     rollouts = [collector.collect(agent.act, 0, "model")[0] for _ in range(count)]

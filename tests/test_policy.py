@@ -5,7 +5,6 @@ to the order of the set; the split first layer; the stop logit; the Beta head ov
 from __future__ import annotations
 
 import math
-from types import SimpleNamespace
 
 import gymnasium as gym
 import numpy as np
@@ -14,6 +13,7 @@ import torch
 from torch import nn
 
 from actgen.config import PolicyConfig
+from actgen.envs.spec import ActionHead, EnvSpec
 from actgen.errors import UserError
 from actgen.policy import build
 from actgen.policy.agent import Agent
@@ -33,7 +33,7 @@ IMAGE_SPACE = gym.spaces.Box(0, 255, shape=(2, 20, 20), dtype=np.uint8)
 def make_policy(space: gym.spaces.Box = VECTOR_SPACE, param_dim: int = 0, stop_choice: bool = False, seed: int = 0) -> UtilityPolicy:
     """A policy whose heads are redrawn at unit scale (they start near zero, reference §3.2), so
     that its logits and parameter distributions differ clearly between actions and states."""
-    policy = UtilityPolicy(space, EMBEDDING_DIM, CONFIG, param_dim=param_dim, stop_choice=stop_choice, seed=seed)
+    policy = UtilityPolicy(space, EMBEDDING_DIM, CONFIG, ActionHead(param_dim=param_dim, stop_choice=stop_choice), seed=seed)
     generator = torch.Generator().manual_seed(seed)
     heads = [policy.action_projection, policy.utility_state, policy.utility_action, policy.utility_out]
     heads += [policy.param_head] if param_dim else []
@@ -245,7 +245,7 @@ def test_onehot_encoding_refuses_observations_that_are_not_integer_codes(space):
 
 def test_a_onehot_encoding_the_envs_observations_cannot_take_is_one_clear_user_error():
     run = smoke_config("policy.observation_encoding=onehot")
-    image_env = SimpleNamespace(observation_space=IMAGE_SPACE, param_dim=2, stop_choice=False)
+    image_env = EnvSpec("images", "success", 10, IMAGE_SPACE, ActionHead(param_dim=2), set_size=5, eval_set_size=5)
     with pytest.raises(UserError, match="observation_encoding=onehot needs observations of integer codes") as caught:
         build.make_policy(run, image_env, EMBEDDING_DIM)
     assert "\n" not in str(caught.value)

@@ -1,6 +1,6 @@
 """How an embedder reads the samples of an action dataset, and how it scores reconstructions.
 
-A codec turns raw samples (as stored by `actgen.probes.store`) into network inputs, scores a
+A codec turns raw samples (as stored by `actgen.datasets`) into network inputs, scores a
 decoder's predictions of the steps after the first with a log-likelihood, and turns a prediction
 back into the next decoder input (the decoder is autoregressive on its own predictions).
 """

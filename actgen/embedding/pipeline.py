@@ -1,7 +1,7 @@
 """From action datasets to `embeddings.npz`: the embedder's whole job, without the bus.
 
-Builds the datasets if they are missing, trains the chosen embedder on the training actions
-only, embeds every action, clusters the training embeddings, and writes, in the run directory:
+Handed an environment's actions (an `ActionSource`, which every `EnvSuite` is), it builds the
+datasets if they are missing, trains the chosen embedder on the training actions only, embeds every action, clusters the training embeddings, and writes, in the run directory:
 `splits.npz`, `embeddings.npz` (see `actgen.embedding.table`), `embedder/model.safetensors` with
 `embedder/model.json`, and `embedding_quality.json`.
 """
@@ -13,13 +13,14 @@ import resource
 import time
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import safetensors.torch
 import torch
 
 from actgen.config import RunConfig
+from actgen.datasets import ActionDataset
 from actgen.devices import resolve_device
 from actgen.embedding.clusters import equal_size_clusters
 from actgen.embedding.codecs import SampleCodec
@@ -27,9 +28,7 @@ from actgen.embedding.hvae import HierarchicalVAE
 from actgen.embedding.table import EmbeddingTable
 from actgen.embedding.train import EmbedderTrainer, TrainingReport
 from actgen.embedding.vae import TrajectoryVAE
-from actgen.envs.suite import EnvSuite, get_suite
 from actgen.fileio import atomic_write_bytes, atomic_write_json
-from actgen.probes.store import ActionDataset
 from actgen.splits import Splits
 
 EMBEDDINGS_FILE = "embeddings.npz"
@@ -37,14 +36,26 @@ QUALITY_FILE = "embedding_quality.json"
 MODEL_DIR = "embedder"
 
 
-def build_embeddings(run: RunConfig, run_dir: str | Path, progress: bool = True) -> EmbeddingTable:
-    """The run's embeddings: loaded when a finished embedder with the same settings is there,
-    otherwise built (resuming an interrupted training)."""
+class ActionSource(Protocol):
+    """What the embedder needs to know of an environment's actions (`actgen.envs.suite.EnvSuite` has it all)."""
+
+    def check(self, run: RunConfig) -> None: ...
+    def splits(self, run: RunConfig) -> Splits: ...
+    def generate_datasets(self, run: RunConfig, run_dir: Path, progress: bool = True) -> None: ...
+    def dataset(self, run: RunConfig, run_dir: Path) -> ActionDataset: ...
+    def ground_truth_features(self, run: RunConfig) -> np.ndarray: ...
+    def sample_codec(self, run: RunConfig, dataset: ActionDataset, train_ids: np.ndarray) -> SampleCodec: ...
+    def embedding_quality(self, run: RunConfig, vectors: np.ndarray, splits: Splits) -> dict[str, float]: ...
+
+
+def build_embeddings(run: RunConfig, suite: ActionSource, run_dir: str | Path, progress: bool = True) -> EmbeddingTable:
+    """The run's embeddings of `suite`'s actions: loaded when a finished embedder with the same
+    settings is there, otherwise built (resuming an interrupted training)."""
     run_dir = Path(run_dir)
-    suite = get_suite(run.env)
+    suite.check(run)
     splits = suite.splits(run)
     splits.save(run_dir / "splits.npz")
-    existing = _finished_embeddings(run, run_dir)
+    existing = _finished_embeddings(run, suite, run_dir)
     if existing is not None:
         if progress:
             print(f"embeddings already built in {run_dir / EMBEDDINGS_FILE} (model {existing.model_id})")
@@ -83,7 +94,7 @@ def build_embeddings(run: RunConfig, run_dir: str | Path, progress: bool = True)
     return table
 
 
-def _learn(run: RunConfig, suite: EnvSuite, dataset: ActionDataset, splits: Splits, run_dir: Path, progress: bool) -> tuple[np.ndarray, TrainingReport]:
+def _learn(run: RunConfig, suite: ActionSource, dataset: ActionDataset, splits: Splits, run_dir: Path, progress: bool) -> tuple[np.ndarray, TrainingReport]:
     config = run.embedding
     device = resolve_device(config.device)
     torch.manual_seed(run.seed)
@@ -120,12 +131,11 @@ def _save_model(model: torch.nn.Module, directory: Path, description: dict[str, 
     atomic_write_json(directory / "model.json", description)
 
 
-def _finished_embeddings(run: RunConfig, run_dir: Path) -> EmbeddingTable | None:
+def _finished_embeddings(run: RunConfig, suite: ActionSource, run_dir: Path) -> EmbeddingTable | None:
     """The embeddings in `run_dir` if they were made by a learned embedder with these settings."""
     description = run_dir / MODEL_DIR / "model.json"
     if run.embedding.method == "ground_truth" or not description.exists() or not (run_dir / EMBEDDINGS_FILE).exists():
         return None
-    suite = get_suite(run.env)
     saved = json.loads(description.read_text())
     if saved.get("fingerprint") != _fingerprint(run, suite.dataset(run, run_dir)) or saved["embedding"]["epochs"] != run.embedding.epochs:
         return None

@@ -1,22 +1,15 @@
 """actgen's environments, registered with gymnasium when this package is imported.
 
     import gymnasium as gym
-    import actgen.envs  # registers the ids below
+    import actgen.envs  # registers the ids of actgen.envs.registry
     env = gym.make("actgen/Gridworld-v0")
 """
 
 import gymnasium as gym
 
-GYM_IDS = {
-    "actgen/Gridworld-v0": "actgen.envs.gridworld.env:GridworldEnv",
-    "actgen/Recommender-v0": "actgen.envs.recommender.env:RecommenderEnv",
-    "actgen/Stacking-v0": "actgen.envs.stacking.env:StackingEnv",
-    "actgen/CreatePush-v0": "actgen.envs.create.env:CreatePushEnv",
-    "actgen/CreateNavigate-v0": "actgen.envs.create.env:CreateNavigateEnv",
-    "actgen/CreateObstacle-v0": "actgen.envs.create.env:CreateObstacleEnv",
-    "actgen/CreateSeesaw-v0": "actgen.envs.create.env:CreateSeesawEnv",
-}
+from actgen.envs.registry import ENVS
 
-for _env_id, _entry_point in GYM_IDS.items():
-    if _env_id not in gym.registry:
-        gym.register(id=_env_id, entry_point=_entry_point)
+for _entry in ENVS.values():
+    for _env_id, _entry_point in _entry.gym_ids.items():
+        if _env_id not in gym.registry:
+            gym.register(id=_env_id, entry_point=_entry_point)

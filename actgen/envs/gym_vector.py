@@ -13,6 +13,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from actgen.envs.spec import ActionHead
 from actgen.envs.vector import EpisodeSummary, VectorEnv, VectorStep
 
 ActionConverter = Callable[[int, np.ndarray | None], Any]
@@ -20,15 +21,14 @@ ActionConverter = Callable[[int, np.ndarray | None], Any]
 
 
 class GymListVectorEnv(VectorEnv):
-    def __init__(self, envs: list[gym.Env], to_gym_action: ActionConverter, param_dim: int = 0, stop_choice: bool = False):
+    def __init__(self, envs: list[gym.Env], to_gym_action: ActionConverter, head: ActionHead = ActionHead()):
         if not envs:
             raise ValueError("need at least one env")
         self.envs = envs
         self.to_gym_action = to_gym_action
         self.num_envs = len(envs)
         self.observation_space = envs[0].observation_space
-        self.param_dim = param_dim
-        self.stop_choice = stop_choice
+        self.head = head
         self.set_size = 0
         self.action_sets = np.zeros((self.num_envs, 0), dtype=np.int64)
         self.returns = np.zeros(self.num_envs, dtype=np.float64)

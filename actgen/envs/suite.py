@@ -1,8 +1,9 @@
-"""What actgen needs from an environment, and the registry of environments by name.
+"""What actgen needs from an environment: an `EnvSuite`, found by name in the registry.
 
-Each environment provides one `EnvSuite`: its actions and their splits, how its action datasets
-are made, its ground-truth action features, and its vectorised env. Suites are imported only when
-asked for, so that using the grid world never imports MuJoCo.
+Each environment provides one `EnvSuite`: what its policy sees and emits (`spec`), its actions and
+their splits, how its action datasets are made and read, its ground-truth action features, and its
+vectorised env. Suites are imported only when asked for, so that using the grid world never imports
+MuJoCo.
 """
 
 from __future__ import annotations
@@ -12,25 +13,21 @@ from abc import ABC, abstractmethod
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import gymnasium as gym
 import numpy as np
 
 from actgen.envs.action_sets import ActionSetSampler, training_sampler
+from actgen.envs.registry import ENVS
+from actgen.envs.spec import ActionHead, EnvSpec
 from actgen.envs.vector import VectorEnv
 from actgen.errors import UserError
 from actgen.splits import Splits
 
 if TYPE_CHECKING:
     from actgen.config import RunConfig
+    from actgen.datasets import ActionDataset
     from actgen.embedding.codecs import SampleCodec
     from actgen.embedding.table import EmbeddingTable
-    from actgen.probes.store import ActionDataset
-
-SUITES = {
-    "gridworld": "actgen.envs.gridworld.suite:SUITE",
-    "recommender": "actgen.envs.recommender.suite:SUITE",
-    "stacking": "actgen.envs.stacking.suite:SUITE",
-    "create": "actgen.envs.create.suite:SUITE",
-}
 
 
 class EnvSuite(ABC):
@@ -38,6 +35,17 @@ class EnvSuite(ABC):
     metric: str
     """What `score` measures: "success", "ctr" or "height"."""
     num_actions: int
+    head: ActionHead = ActionHead()
+    """What a decision holds besides the choice (parameters, a stop choice)."""
+
+    def spec(self, run: RunConfig) -> EnvSpec:
+        """What the policy sees and emits in this env as `run` configures it."""
+        return EnvSpec(self.name, self.metric, self.num_actions, self.observation_space(run), self.head,
+                       run.sampling.set_size, run.sampling.eval_set_size)
+
+    @abstractmethod
+    def observation_space(self, run: RunConfig) -> gym.spaces.Box:
+        """One env's observation space, known without building an env."""
 
     @abstractmethod
     def splits(self, run: RunConfig) -> Splits:
@@ -65,10 +73,19 @@ class EnvSuite(ABC):
         sampler = training_sampler(sampling.mode, train, table.cluster[train], sampling.set_size, sampling.cluster_fraction)
         return self.make_vector_env(run, num_envs, sampler)
 
+    def has_learned_embedder(self, run: RunConfig) -> bool:
+        """Whether a learned embedder (`sample_codec`) reads the action data `run` configures."""
+        return False
+
+    def check(self, run: RunConfig) -> None:
+        """Refuse at once, in one line, a run that cannot work in this env, before anything is built."""
+        if run.embedding.method != "ground_truth" and not self.has_learned_embedder(run):
+            raise UserError(f"{self.name} has no learned action embedder; use --set embedding.method=ground_truth")
+
     def sample_codec(self, run: RunConfig, dataset: ActionDataset, train_ids: np.ndarray) -> SampleCodec:
         """How the learned embedders read this env's dataset samples (any statistics it needs
-        come from the training actions only)."""
-        raise UserError(f"{self.name} has no learned action embedder; use --set embedding.method=ground_truth")
+        come from the training actions only); only where `has_learned_embedder`."""
+        raise NotImplementedError(f"{self.name} has no learned action embedder")
 
     def embedding_quality(self, run: RunConfig, vectors: np.ndarray, splits: Splits) -> dict[str, float]:
         """Figures of how well `vectors` describe the actions, on test actions; by default the R²
@@ -80,7 +97,7 @@ class EnvSuite(ABC):
 
 
 def get_suite(name: str) -> EnvSuite:
-    if name not in SUITES:
-        raise UserError(f"unknown env {name!r}; choose one of: {', '.join(SUITES)}")
-    module, _, attribute = SUITES[name].partition(":")
+    if name not in ENVS:
+        raise UserError(f"unknown env {name!r}; choose one of: {', '.join(ENVS)}")
+    module, _, attribute = ENVS[name].suite.partition(":")
     return getattr(importlib.import_module(module), attribute)

@@ -17,6 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 from actgen.envs.action_sets import ActionSetSampler
+from actgen.envs.spec import ActionHead
 
 
 @dataclass(frozen=True)
@@ -49,10 +50,8 @@ class VectorEnv(ABC):
     observation_space: gym.spaces.Box
     """The space of one env's observation."""
     set_size: int
-    param_dim: int = 0
-    """Length of the continuous parameter vector of an action (0: purely discrete actions)."""
-    stop_choice: bool = False
-    """Whether choice `set_size` (one past the set) means "stop the episode" (shape stacking)."""
+    head: ActionHead = ActionHead()
+    """What a step takes besides the choice: the continuous parameters, whether there is a stop choice."""
     action_sets: np.ndarray
     """int64 [num_envs, set_size]: the global ids available to each env in its current episode."""
 
@@ -80,12 +79,11 @@ class SimulatedVectorEnv(VectorEnv):
     finished envs.
     """
 
-    def __init__(self, num_envs: int, sampler: ActionSetSampler, observation_space: gym.spaces.Box, param_dim: int = 0):
+    def __init__(self, num_envs: int, sampler: ActionSetSampler, observation_space: gym.spaces.Box):
         self.num_envs = num_envs
         self.sampler = sampler
         self.set_size = sampler.set_size
         self.observation_space = observation_space
-        self.param_dim = param_dim
         self.rng = np.random.default_rng()
         self.action_sets = np.zeros((num_envs, self.set_size), dtype=np.int64)
         self.returns = np.zeros(num_envs, dtype=np.float64)

@@ -6,8 +6,8 @@ import numpy as np
 
 from actgen.config import RunConfig
 from actgen.embedding.table import EmbeddingTable
+from actgen.envs.spec import EnvSpec
 from actgen.errors import UserError
-from actgen.envs.vector import VectorEnv
 from actgen.policy.utility import UtilityPolicy, takes_onehot
 
 STD_FLOOR = 1e-6
@@ -23,15 +23,9 @@ def policy_embeddings(run: RunConfig, table: EmbeddingTable) -> np.ndarray:
     return ((vectors - train.mean(axis=0)) / (train.std(axis=0) + STD_FLOOR)).astype(np.float32)
 
 
-def make_policy(run: RunConfig, env: VectorEnv, embedding_dim: int) -> UtilityPolicy:
-    if run.policy.observation_encoding == "onehot" and not takes_onehot(env.observation_space):
-        raise UserError(f"policy.observation_encoding=onehot needs observations of integer codes; {run.env} observes {env.observation_space}")
-    return UtilityPolicy(
-        env.observation_space,
-        embedding_dim,
-        run.policy,
-        param_dim=env.param_dim,
-        stop_choice=env.stop_choice,
-        normalize_observations=run.ppo.normalize_observations,
-        seed=run.seed,
-    )
+def make_policy(run: RunConfig, spec: EnvSpec, embedding_dim: int) -> UtilityPolicy:
+    """The policy `run` trains in the env `spec` describes, over embeddings of `embedding_dim`."""
+    space = spec.observation_space
+    if run.policy.observation_encoding == "onehot" and not takes_onehot(space):
+        raise UserError(f"policy.observation_encoding=onehot needs observations of integer codes; {spec.name} observes {space}")
+    return UtilityPolicy(space, embedding_dim, run.policy, spec.head, normalize_observations=run.ppo.normalize_observations, seed=run.seed)

@@ -44,7 +44,7 @@ def evaluate(agent: Agent, env: VectorEnv, episodes: int, seed: int) -> EvalResu
     obs = env.reset(seed)
     while min(len(s) for s in scores) < per_env:
         choice, params, _ = agent.act(obs, env.action_sets)
-        result = env.step(choice, params if env.param_dim else None)
+        result = env.step(choice, params if env.head.param_dim else None)
         for episode in result.episodes:
             if len(scores[episode.env_index]) < per_env:
                 scores[episode.env_index].append(episode.score)
@@ -72,10 +72,8 @@ class SplitEvaluator:
         self.run = run
         self.suite = get_suite(run.env)
         self.splits = table.splits
-        probe = self.make_env("val", 1)
-        self.agent = Agent(make_policy(run, probe, table.dim), policy_embeddings(run, table), device or torch.device("cpu"), run.seed,
-                           deterministic=run.evaluator.deterministic)
-        probe.close()
+        policy = make_policy(run, self.suite.spec(run), table.dim)
+        self.agent = Agent(policy, policy_embeddings(run, table), device or torch.device("cpu"), run.seed, deterministic=run.evaluator.deterministic)
 
     def make_env(self, split: str, num_envs: int) -> VectorEnv:
         sampler = UniformSets(self.splits.ids(split), self.run.sampling.eval_set_size)

@@ -22,7 +22,9 @@ from torch import nn
 from torch.distributions import Beta, Categorical
 
 from actgen.config import PolicyConfig
-from actgen.ppo.normalize import RunningNorm
+from actgen.envs.spec import ActionHead
+from actgen.policy.normalize import RunningNorm
+from actgen.policy.normalize import RunningNorm
 
 IMAGE_CHANNELS_CONV = (16, 16, 32, 32, 32)
 """Channels of the five stride-2 3x3 convolutions of the image encoder (reference CNNBase_NEW)."""
@@ -96,13 +98,14 @@ class UtilityPolicy(nn.Module):
     built in different threads of one process start identical."""
 
     def __init__(self, observation_space: gym.spaces.Box, embedding_dim: int, config: PolicyConfig,
-                 param_dim: int = 0, stop_choice: bool = False, normalize_observations: bool = True, seed: int = 0):
+                 head: ActionHead = ActionHead(), normalize_observations: bool = True, seed: int = 0):
         super().__init__()
         hidden = config.hidden_dim
         g = torch.Generator().manual_seed(seed)
         self.image = is_image(observation_space)
-        self.param_dim = param_dim
-        self.stop_choice = stop_choice
+        if head.param_dim and (head.param_low, head.param_high) != (-1.0, 1.0):
+            raise ValueError(f"the Beta head draws parameters in [-1, 1], not [{head.param_low}, {head.param_high}]")
+        self.head = head
         self.normalize_observations = normalize_observations and not self.image
         if config.observation_encoding == "onehot" and not takes_onehot(observation_space):
             raise ValueError(f"a one-hot observation encoding needs vectors of non-negative integer codes, not {observation_space}")
@@ -120,9 +123,9 @@ class UtilityPolicy(nn.Module):
         self.utility_state = orthogonal(nn.Linear(hidden, hidden), UTILITY_INIT_GAIN, g)
         self.utility_action = orthogonal(nn.Linear(config.action_proj_dim, hidden, bias=False), UTILITY_INIT_GAIN, g)
         self.utility_out = orthogonal(nn.Linear(hidden, 1), UTILITY_INIT_GAIN, g)
-        if param_dim:
-            self.param_head = orthogonal(nn.Linear(hidden, 2 * param_dim), UTILITY_INIT_GAIN, g)
-        if stop_choice:
+        if head.param_dim:
+            self.param_head = orthogonal(nn.Linear(hidden, 2 * head.param_dim), UTILITY_INIT_GAIN, g)
+        if head.stop_choice:
             self.stop_head = orthogonal(nn.Linear(hidden, 1), UTILITY_INIT_GAIN, g)
 
     def action_keys(self, embeddings: torch.Tensor) -> torch.Tensor:
@@ -147,11 +150,11 @@ class UtilityPolicy(nn.Module):
         state = self.actor_body(x)
         hidden = torch.relu(self.utility_state(state).unsqueeze(1) + keys[action_sets])
         logits = self.utility_out(hidden).squeeze(-1)
-        if self.stop_choice:
+        if self.head.stop_choice:
             logits = torch.cat([logits, self.stop_head(state)], dim=1)
         value = self.critic_head(self.critic_body(x)).squeeze(-1)
         params = None
-        if self.param_dim:
+        if self.head.param_dim:
             alpha, beta = (1.0 + nn.functional.softplus(self.param_head(state))).chunk(2, dim=-1)
             params = Beta(alpha, beta, validate_args=False)
         return PolicyOutput(logits, value, params)

@@ -13,9 +13,9 @@ import torch
 from actgen.config import RunConfig
 from actgen.errors import UserError
 from actgen.fileio import atomic_write_bytes
+from actgen.policy.normalize import ReturnScaler
 from actgen.policy.utility import UtilityPolicy
 from actgen.ppo.gae import advantages, next_values
-from actgen.ppo.normalize import ReturnScaler
 from actgen.ppo.rollout import Rollout
 from actgen.ppo.update import Batch, linear_lr, ppo_update
 

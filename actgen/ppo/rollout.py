@@ -68,7 +68,7 @@ class RolloutCollector:
         env, steps = self.env, self.steps
         obs = np.empty((steps, *self.obs.shape), dtype=self.obs.dtype)
         choice = np.empty((steps, env.num_envs), dtype=np.int64)
-        params = np.empty((steps, env.num_envs, env.param_dim), dtype=np.float32)
+        params = np.empty((steps, env.num_envs, env.head.param_dim), dtype=np.float32)
         logp = np.empty((steps, env.num_envs), dtype=np.float32)
         reward = np.empty((steps, env.num_envs), dtype=np.float32)
         terminated = np.empty((steps, env.num_envs), dtype=bool)
@@ -81,7 +81,7 @@ class RolloutCollector:
             obs[t] = self.obs
             set_index[t] = current
             choice[t], params[t], logp[t] = act(self.obs, env.action_sets)
-            result = env.step(choice[t], params[t] if env.param_dim else None)
+            result = env.step(choice[t], params[t] if env.head.param_dim else None)
             reward[t], terminated[t], truncated[t] = result.reward, result.terminated, result.truncated
             truncated_obs.extend(result.final_obs[result.truncated])
             for episode in result.episodes:

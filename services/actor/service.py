@@ -38,7 +38,7 @@ class ActorService:
             return
         self.env = suite.make_training_env(run, table, run.actor.envs_per_actor)
         seed = actor_seed(run.seed, self.instance)
-        self.agent = Agent(make_policy(run, self.env, table.dim), policy_embeddings(run, table), resolve_device("cpu"), seed)
+        self.agent = Agent(make_policy(run, suite.spec(run), table.dim), policy_embeddings(run, table), resolve_device("cpu"), seed)
         self.model_id = table.model_id
         self.learner = LearnerWeights(node, self.model_id, {name: tensor.numpy() for name, tensor in self.agent.policy.state_dict().items()})
         self.weights = node.inbox(node.keys.weights, schemas.WEIGHTS, capacity=2, latest_only=True)

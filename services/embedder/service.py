@@ -12,6 +12,7 @@ from actgen.bus.node import POLL_SECONDS, Node
 from actgen.config import RunConfig
 from actgen.embedding.pipeline import EMBEDDINGS_FILE, build_embeddings
 from actgen.embedding.table import EmbeddingTable
+from actgen.envs.suite import get_suite
 
 log = logging.getLogger("actgen.embedder")
 
@@ -31,7 +32,7 @@ class EmbedderService:
 
     def run(self) -> None:
         started = time.time()
-        table = build_embeddings(self.run_config, self.run_dir, progress=False)
+        table = build_embeddings(self.run_config, get_suite(self.run_config.env), self.run_dir, progress=False)
         saved = self.run_dir / EMBEDDINGS_FILE
         log.info("embeddings %s (model %s)", "built" if saved.stat().st_mtime >= started else f"loaded from {saved}", table.model_id)
         payload = encode(schemas.EMBEDDINGS, embeddings_body(table, self.run_config.env))

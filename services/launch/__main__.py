@@ -13,6 +13,8 @@ import sys
 from pathlib import Path
 
 from actgen.config import load_config
+from actgen.envs.registry import env_help
+from actgen.envs.suite import get_suite
 from actgen.errors import UserError
 from actgen.record.output import VIEW_FILE
 from actgen.record.writer import RECORD_DIR
@@ -30,7 +32,7 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _interrupt)
     signal.signal(signal.SIGINT, _interrupt)
     parser = argparse.ArgumentParser(prog="deploy/local.sh", description="Run every actgen service of one run on this machine.")
-    parser.add_argument("--env", default="gridworld")
+    parser.add_argument("--env", default="gridworld", metavar="ENV", help=f"{env_help()} (default: gridworld)")
     parser.add_argument("--preset", default="local")
     parser.add_argument("--actors", type=int, default=None, help="actor processes (default: the preset's)")
     parser.add_argument("--run", type=Path, default=None, metavar="DIR", help="run directory (default: runs/<env>-<preset>-s<seed>)")
@@ -46,6 +48,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     try:
         run = load_config(args.env, args.preset, args.overrides, seed=args.seed)
+        get_suite(run.env).check(run)
         if args.actors is not None:
             if args.actors < 1:
                 raise UserError("--actors must be at least 1")

@@ -15,7 +15,6 @@ from actgen.bus.codec import Context, encode
 from actgen.bus.node import POLL_SECONDS, Liveliness, Node
 from actgen.config import RunConfig
 from actgen.devices import resolve_device
-from actgen.envs.action_sets import FixedSet
 from actgen.envs.suite import get_suite
 from actgen.policy.build import make_policy, policy_embeddings
 from actgen.ppo.learner import PPOLearner, UpdateReport
@@ -40,10 +39,8 @@ class LearnerService:
         table = fetch_embeddings(self.node, suite.num_actions)
         if table is None:
             return
-        probe = suite.make_vector_env(self.run_config, 1, FixedSet(table.splits.train[: self.run_config.sampling.set_size]))
-        self.observation = probe.observation_space
-        policy = make_policy(self.run_config, probe, table.dim)
-        probe.close()
+        self.spec = suite.spec(self.run_config)
+        policy = make_policy(self.run_config, self.spec, table.dim)
         self.learner = PPOLearner(policy, torch.from_numpy(policy_embeddings(self.run_config, table)), self.run_config, resolve_device(self.run_config.ppo.device))
         if self.checkpoint.exists():
             self.learner.load_checkpoint(self.checkpoint)
@@ -115,14 +112,14 @@ class LearnerService:
     def _rollout_context(self) -> Context:
         return Context(
             num_actions=len(self.learner.embeddings),
-            observation_shape=tuple(self.observation.shape),
-            observation_dtype=self.observation.dtype.name,
+            observation_shape=tuple(self.spec.observation_space.shape),
+            observation_dtype=self.spec.observation_space.dtype.name,
             current_version=self.learner.version,
             model_id=self.model_id,
             incarnation=self.incarnation,
             rollout_shape=(self.run_config.ppo.rollout_steps, self.run_config.actor.envs_per_actor),
-            stop_choice=self.learner.policy.stop_choice,
-            param_dim=self.learner.policy.param_dim,
+            stop_choice=self.spec.head.stop_choice,
+            param_dim=self.spec.head.param_dim,
         )
 
     def _publish_weights(self) -> None:

@@ -23,7 +23,7 @@ def test_the_vector_env_steps_placements_and_resets_finished_episodes():
     pool = SUITE.splits(run).train
     vector = SUITE.make_vector_env(run, 3, UniformSets(pool[pool != NO_OP_ID], 10))
     obs = vector.reset(seed=0)
-    assert obs.shape == (3, *vector.observation_space.shape) and vector.param_dim == 2
+    assert obs.shape == (3, *vector.observation_space.shape) and vector.head.param_dim == 2
     assert vector.set_size == 10 and np.all(vector.action_sets[:, 0] == NO_OP_ID)
     rng = np.random.default_rng(0)
     finished = []

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from actgen.cli import main
+from actgen.datasets import ActionDataset
+from actgen.envs.stacking.datasets import shape_views
 from actgen.envs.stacking.shapes import NUM_SHAPES
-from actgen.probes.stacking import shape_views
-from actgen.probes.store import ActionDataset
 
 from stacking_helpers import shape_at
 

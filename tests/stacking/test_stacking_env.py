@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import actgen.envs  # noqa: F401  (registers actgen/Stacking-v0)
 from actgen.config import load_config
+import actgen.envs  # noqa: F401  (registers actgen/Stacking-v0)
 from actgen.envs.action_sets import FixedSet, UniformSets
 from actgen.envs.stacking.env import (
     CYLINDER_IDS,
@@ -166,7 +166,7 @@ def test_the_suites_vector_env_steps_choices_with_stop_one_past_the_set():
     vector = suite.make_vector_env(run, 2, UniformSets(train, 20))
     obs = vector.reset(seed=0)
     assert obs.shape == (2, *vector.observation_space.shape)
-    assert (vector.set_size, vector.param_dim, vector.stop_choice) == (20, 1, True)
+    assert (vector.set_size, vector.head.param_dim, vector.head.stop_choice) == (20, 1, True)
     assert np.isin(vector.action_sets, train).all()
     step = vector.step(np.array([vector.set_size, 0]), np.zeros((2, 1), dtype=np.float32))
     assert list(step.terminated) == [True, False]

@@ -20,7 +20,7 @@ import numpy as np
 from actgen.envs.action_sets import ActionSetSampler, UniformSets
 from actgen.envs.create.catalog import NO_OP_ID, ground_truth_features, tool
 from actgen.envs.create.game import CreateGame
-from actgen.envs.create.levels import Level, load_level
+from actgen.envs.create.levels import Level, load_level, mover_count
 from actgen.envs.create.render import render
 from actgen.envs.create.world import (
     HALF_SIZE,
@@ -38,6 +38,12 @@ DEFAULT_FRAME_STACK = 3
 DEFAULT_STATE_TOOL_SLOTS = 8
 PLACEMENT_FEATURES = 3 + ground_truth_features().shape[1]
 """Per placed-tool slot: 1 if used, x, y, and the tool's ground-truth features."""
+MOVER_FEATURES = 7
+"""Per moving object: x, y, vx, vy, cos and sin of its angle, its spin."""
+SUBGOAL_FEATURES = 3
+"""Per sub-goal: x, y, 1 while unreached."""
+EPISODE_FEATURES = 2 + 3
+"""The goal's x, y; target hit, goal hit and the fraction of the episode's steps used."""
 
 
 def default_sampler(set_size: int = DEFAULT_SET_SIZE) -> ActionSetSampler:
@@ -89,12 +95,7 @@ class CreateEnv(gym.Env):
         self.action_space = gym.spaces.Dict(
             {"index": gym.spaces.Discrete(self.sampler.set_size), "position": gym.spaces.Box(-1.0, 1.0, (2,), np.float32)}
         )
-        if observation == "image":
-            self.observation_space = gym.spaces.Box(0, 255, (frame_stack, FRAME_SIZE, FRAME_SIZE), np.uint8)
-        else:
-            self.game.reset(np.random.default_rng(0))  # any scene of the level: only the vector's length is wanted
-            size = len(state_vector(self.game, state_tool_slots))
-            self.observation_space = gym.spaces.Box(-np.inf, np.inf, (size,), np.float32)
+        self.observation_space = observation_space(self.level, observation, frame_stack, state_tool_slots)
         self.action_set = np.zeros(self.sampler.set_size, dtype=np.int64)
         self.frames = np.zeros((frame_stack, FRAME_SIZE, FRAME_SIZE), dtype=np.uint8)
 
@@ -159,6 +160,19 @@ class CreateObstacleEnv(CreateEnv):
 class CreateSeesawEnv(CreateEnv):
     def __init__(self, **kwargs):
         super().__init__(level="seesaw", **kwargs)
+
+
+def observation_space(level: Level, observation: str, frame_stack: int, state_tool_slots: int) -> gym.spaces.Box:
+    """The observation space of a `CreateEnv` of `level` with these settings."""
+    if observation == "image":
+        return gym.spaces.Box(0, 255, (frame_stack, FRAME_SIZE, FRAME_SIZE), np.uint8)
+    return gym.spaces.Box(-np.inf, np.inf, (state_size(level, state_tool_slots),), np.float32)
+
+
+def state_size(level: Level, tool_slots: int) -> int:
+    """The length of `state_vector` in `level`."""
+    subgoals = len(level.target_subgoals) + len(level.marker_subgoals)
+    return MOVER_FEATURES * mover_count(level) + SUBGOAL_FEATURES * subgoals + EPISODE_FEATURES + tool_slots * PLACEMENT_FEATURES
 
 
 def state_vector(game: CreateGame, tool_slots: int) -> np.ndarray:

@@ -172,6 +172,11 @@ class Scene:
     marker_subgoals: list[Thing] = field(default_factory=list)
 
 
+def mover_count(level: Level) -> int:
+    """How many movers the level's scenes have (`Scene.movers`): the target, the marker, balls and boxes."""
+    return 1 + (level.marker is not None) + sum(isinstance(item, Ball | Box) for item in level.scenery)
+
+
 def build_scene(level: Level, rng: np.random.Generator) -> Scene:
     """The level's world, its noisy positions drawn from `rng`."""
     offsets = {name: rng.uniform(noise.low, noise.high) for name, noise in level.noise.items()}

@@ -4,22 +4,23 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 
 from actgen.config import RunConfig
+from actgen.datasets import ActionDataset
 from actgen.embedding.codecs import GaussianFeatures, SampleCodec
 from actgen.envs.action_sets import ActionSetSampler
+from actgen.envs.create import datasets
 from actgen.envs.create.catalog import NUM_TOOLS, ground_truth_features
-from actgen.envs.create.env import CreateEnv, gym_action
+from actgen.envs.create.env import CreateEnv, gym_action, observation_space
+from actgen.envs.create.levels import load_level
 from actgen.envs.gym_vector import GymListVectorEnv
+from actgen.envs.spec import ActionHead
 from actgen.envs.suite import EnvSuite
 from actgen.errors import UserError
-from actgen.probes import create as probes
-from actgen.probes.store import ActionDataset
 from actgen.splits import Splits, reference_splits
 
-PLACEMENT_DIM = 2
-"""The continuous part of an action: the (x, y) placement."""
 STATE_SCALE_FLOOR = 1e-3
 """Added to each state feature's standard deviation, so a constant feature does not divide by zero."""
 
@@ -28,22 +29,33 @@ class CreateSuite(EnvSuite):
     name = "create"
     metric = "success"
     num_actions = NUM_TOOLS
+    head = ActionHead(param_dim=2, params_may_depend_on_choice=True)
+    """The continuous part of an action: the (x, y) placement of the chosen tool."""
+
+    def observation_space(self, run: RunConfig) -> gym.spaces.Box:
+        config = run.create
+        return observation_space(load_level(config.level), config.observation, config.frame_stack, config.state_tool_slots)
+
+    def has_learned_embedder(self, run: RunConfig) -> bool:
+        return run.create.embedding_input == "state"
+
+    def check(self, run: RunConfig) -> None:
+        if run.embedding.method != "ground_truth" and not self.has_learned_embedder(run):
+            raise UserError("a learned embedder of CREATE videos is not built yet; use --set create.embedding_input=state")
 
     def splits(self, run: RunConfig) -> Splits:
         return reference_splits(f"create_{run.create.split}")
 
     def generate_datasets(self, run: RunConfig, run_dir: Path, progress: bool = True) -> None:
         config = run.create.dataset
-        probes.generate_state_dataset(config, run.seed, self._dataset_dir(run_dir, "state"), progress)
+        datasets.generate_state_dataset(config, run.seed, self._dataset_dir(run_dir, "state"), progress)
         if run.create.embedding_input == "video":
-            probes.generate_video_dataset(config, run.seed, self._dataset_dir(run_dir, "video"), progress)
+            datasets.generate_video_dataset(config, run.seed, self._dataset_dir(run_dir, "video"), progress)
 
     def dataset(self, run: RunConfig, run_dir: Path) -> ActionDataset:
         return ActionDataset(self._dataset_dir(run_dir, run.create.embedding_input))
 
     def sample_codec(self, run: RunConfig, dataset: ActionDataset, train_ids: np.ndarray) -> SampleCodec:
-        if run.create.embedding_input != "state":
-            raise UserError("a learned embedder of CREATE videos is not built yet; use create.embedding_input=state")
         states = dataset.gather(train_ids).reshape(-1, dataset.manifest.sample_shape[-1])
         return GaussianFeatures(offset=states.mean(axis=0), scale=states.std(axis=0) + STATE_SCALE_FLOOR)
 
@@ -56,7 +68,7 @@ class CreateSuite(EnvSuite):
             CreateEnv(config.level, sampler, observation=config.observation, frame_stack=config.frame_stack, state_tool_slots=config.state_tool_slots)
             for _ in range(num_envs)
         ]
-        return GymListVectorEnv(envs, to_gym_action=gym_action, param_dim=PLACEMENT_DIM)
+        return GymListVectorEnv(envs, to_gym_action=gym_action, head=self.head)
 
     @staticmethod
     def _dataset_dir(run_dir: Path, kind: str) -> Path:

@@ -4,17 +4,18 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 
 from actgen.config import RunConfig
+from actgen.datasets import ActionDataset
 from actgen.embedding.codecs import GaussianDisplacements, GaussianFeatures, GaussianMoves, OneHotCoordinates, SampleCodec
 from actgen.embedding.quality import linear_probe_r2, nearest_neighbour_agreement
 from actgen.envs.action_sets import ActionSetSampler
+from actgen.envs.gridworld import datasets
 from actgen.envs.gridworld.dynamics import DIRECTION_DELTAS, MOVES_PER_ACTION, NUM_ACTIONS, macro_moves
-from actgen.envs.gridworld.env import GridworldVector
+from actgen.envs.gridworld.env import OBSERVATION_SPACE, GridworldVector
 from actgen.envs.suite import EnvSuite
-from actgen.probes import gridworld as probes
-from actgen.probes.store import ActionDataset
 from actgen.splits import Splits, random_splits, reference_splits
 
 
@@ -29,13 +30,19 @@ class GridworldSuite(EnvSuite):
     metric = "success"
     num_actions = NUM_ACTIONS
 
+    def observation_space(self, run: RunConfig) -> gym.spaces.Box:
+        return OBSERVATION_SPACE
+
+    def has_learned_embedder(self, run: RunConfig) -> bool:
+        return True
+
     def splits(self, run: RunConfig) -> Splits:
         if run.gridworld.split == "reference":
             return reference_splits("grid_rnd")
         return random_splits(NUM_ACTIONS, 0.5, 0.25, run.seed)
 
     def generate_datasets(self, run: RunConfig, run_dir: Path, progress: bool = True) -> None:
-        probes.generate_datasets(run.gridworld.dataset, run.seed, self._dataset_dir(run_dir), progress)
+        datasets.generate_datasets(run.gridworld.dataset, run.seed, self._dataset_dir(run_dir), progress)
 
     def dataset(self, run: RunConfig, run_dir: Path) -> ActionDataset:
         return ActionDataset(self._dataset_dir(run_dir))

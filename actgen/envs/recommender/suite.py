@@ -8,15 +8,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 
 from actgen.config import RunConfig
+from actgen.datasets import ActionDataset
 from actgen.envs.action_sets import ActionSetSampler
 from actgen.envs.recommender.dynamics import NUM_PRODUCTS, catalogue
-from actgen.envs.recommender.env import RecommenderVector
+from actgen.envs.recommender.env import OBSERVATION_SPACE, RecommenderVector
 from actgen.envs.suite import EnvSuite
 from actgen.errors import UserError
-from actgen.probes.store import ActionDataset
 from actgen.splits import Splits, random_splits, reference_splits
 
 RANDOM_SPLIT_FRACTIONS = (0.5, 0.25)
@@ -27,6 +28,9 @@ class RecommenderSuite(EnvSuite):
     name = "recommender"
     metric = "ctr"
     num_actions = NUM_PRODUCTS
+
+    def observation_space(self, run: RunConfig) -> gym.spaces.Box:
+        return OBSERVATION_SPACE
 
     def splits(self, run: RunConfig) -> Splits:
         if run.recommender.split == "reference":

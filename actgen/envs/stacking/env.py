@@ -68,6 +68,13 @@ def grayscale(rgb: np.ndarray) -> np.ndarray:
     return np.rint(rgb @ GRAY_WEIGHTS).astype(np.uint8)
 
 
+def observation_space(observation: str, frame_stack: int, image_size: int, set_size: int) -> gym.spaces.Box:
+    """The observation space of a `StackingEnv` with these settings."""
+    if observation == "image":
+        return gym.spaces.Box(0, 255, (frame_stack, image_size, image_size), dtype=np.uint8)
+    return _state_space(SCENE_SLOTS + set_size)
+
+
 def _state_space(slots: int) -> gym.spaces.Box:
     per_slot_low = [0.0, *[-STATE_POSITION_BOUND] * 3, *[-1.0] * 4]
     per_slot_high = [1.0, *[STATE_POSITION_BOUND] * 3, *[1.0] * 4]
@@ -113,10 +120,7 @@ class StackingEnv(gym.Env):
         self.action_space = gym.spaces.Dict(
             {"index": gym.spaces.Discrete(self.set_size + 1), "x": gym.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)}
         )
-        if observation == "image":
-            self.observation_space = gym.spaces.Box(0, 255, (frame_stack, image_size, image_size), dtype=np.uint8)
-        else:
-            self.observation_space = _state_space(SCENE_SLOTS + self.set_size)
+        self.observation_space = observation_space(observation, frame_stack, image_size, self.set_size)
         self._observer: SceneRenderer | None = None
         self._viewer: SceneRenderer | None = None
         self._camera = None

@@ -17,12 +17,12 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
+from actgen.envs.stacking.datasets import shape_views
 from actgen.envs.stacking.env import StackingEnv
 from actgen.envs.stacking.policies import FlatFirstPolicy
 from actgen.envs.stacking.shapes import TYPE_NAMES, type_ids
 from actgen.errors import UserError
 from actgen.fileio import atomic_write, ensure_writable_dir
-from actgen.probes.stacking import shape_views
 
 GRID_COLUMNS = 4
 OBSERVATION_ZOOM = 3

@@ -4,18 +4,20 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import gymnasium as gym
 import numpy as np
 
 from actgen.config import RunConfig
+from actgen.datasets import ActionDataset
 from actgen.envs.action_sets import ActionSetSampler
 from actgen.envs.gym_vector import GymListVectorEnv
+from actgen.envs.spec import ActionHead
 from actgen.envs.stacking import shapes
+from actgen.envs.stacking import datasets
 from actgen.envs.stacking.config import StackingConfig
-from actgen.envs.stacking.env import StackingEnv
+from actgen.envs.stacking.env import StackingEnv, observation_space
 from actgen.envs.stacking.shapes import NUM_SHAPES, SHAPE_TYPES
 from actgen.envs.suite import EnvSuite
-from actgen.probes import stacking as probes
-from actgen.probes.store import ActionDataset
 from actgen.splits import Splits
 
 DATASET_DIR = "stacking-images"
@@ -62,12 +64,18 @@ class StackingSuite(EnvSuite):
     name = "stacking"
     metric = "height"
     num_actions = NUM_SHAPES
+    head = ActionHead(param_dim=1, stop_choice=True, params_may_depend_on_choice=True)
+    """The chosen shape's drop x, or the stop choice (one past the set) that ends the episode."""
+
+    def observation_space(self, run: RunConfig) -> gym.spaces.Box:
+        config = run.stacking
+        return observation_space(config.observation, config.frame_stack, config.image_size, run.sampling.set_size)
 
     def splits(self, run: RunConfig) -> Splits:
         return scale_splits(run.stacking.split_seed)
 
     def generate_datasets(self, run: RunConfig, run_dir: Path, progress: bool = True) -> None:
-        probes.generate_datasets(run.stacking.dataset, run.seed, self._dataset_dir(run_dir), progress)
+        datasets.generate_datasets(run.stacking.dataset, run.seed, self._dataset_dir(run_dir), progress)
 
     def dataset(self, run: RunConfig, run_dir: Path) -> ActionDataset:
         return ActionDataset(self._dataset_dir(run_dir))
@@ -77,7 +85,7 @@ class StackingSuite(EnvSuite):
 
     def make_vector_env(self, run: RunConfig, num_envs: int, sampler: ActionSetSampler) -> GymListVectorEnv:
         envs = [make_env(run.stacking, sampler) for _ in range(num_envs)]
-        return GymListVectorEnv(envs, to_gym_action=gym_action, param_dim=1, stop_choice=True)
+        return GymListVectorEnv(envs, to_gym_action=gym_action, head=self.head)
 
     @staticmethod
     def _dataset_dir(run_dir: Path) -> Path:

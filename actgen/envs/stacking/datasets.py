@@ -15,11 +15,11 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from actgen.datasets import ActionDataset, Manifest, action_rng, generate
 from actgen.envs.stacking.config import StackingDatasetConfig
 from actgen.envs.stacking.mjcf import single_shape_xml
 from actgen.envs.stacking.rendering import SceneRenderer, orbit_camera
 from actgen.envs.stacking.shapes import NUM_SHAPES, shape
-from actgen.probes.store import ActionDataset, Manifest, action_rng, generate
 
 CAMERA_RADIUS = 2.0
 CAMERA_HEIGHT_RANGE = (0.5, 2.0)

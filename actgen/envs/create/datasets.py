@@ -22,13 +22,13 @@ from pathlib import Path
 
 import numpy as np
 
+from actgen.datasets import ActionDataset, Manifest, action_rng, generate
 from actgen.envs.create import objects
 from actgen.envs.create.catalog import NUM_TOOLS, ToolSpec, tool
 from actgen.envs.create.config import CreateDatasetConfig
 from actgen.envs.create.render import render
 from actgen.envs.create.tools import build_tool
 from actgen.envs.create.world import HALF_SIZE, Thing, World, to_normalized, to_world
-from actgen.probes.store import ActionDataset, Manifest, action_rng, generate
 
 TOOL_RANGE = 0.7
 """Tools are placed uniformly in [-TOOL_RANGE, TOOL_RANGE]²."""

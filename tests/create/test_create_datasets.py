@@ -7,12 +7,12 @@ import pytest
 
 from actgen.cli import main
 from actgen.config import load_config
+from actgen.datasets import ActionDataset, read_manifest
+from actgen.envs.create import datasets
 from actgen.envs.create.catalog import NO_OP_ID, NUM_TOOLS, tool
 from actgen.envs.create.world import TIME_STEP
 from actgen.envs.suite import get_suite
 from actgen.errors import UserError
-from actgen.probes import create as probes
-from actgen.probes.store import ActionDataset, read_manifest
 
 SUITE = get_suite("create")
 RAMP = 12
@@ -20,16 +20,16 @@ RAMP = 12
 
 def samples(tool_id, count, seed=0, video=None):
     rng = np.random.default_rng(seed)
-    return [probes.probe_sample(tool(tool_id), rng, video) for _ in range(count)]
+    return [datasets.probe_sample(tool(tool_id), rng, video) for _ in range(count)]
 
 
 def test_a_sample_is_seven_states_of_tool_and_probe():
     states, frames = samples(RAMP, 1)[0]
-    assert states.shape == (probes.WINDOW, probes.STATE_FEATURES) and states.dtype == np.float32 and frames is None
+    assert states.shape == (datasets.WINDOW, datasets.STATE_FEATURES) and states.dtype == np.float32 and frames is None
     assert np.all(states[:, :2] == states[0, :2])  # the tool stays where it was put
-    assert np.all(np.abs(states[0, :2]) <= probes.TOOL_RANGE)
+    assert np.all(np.abs(states[0, :2]) <= datasets.TOOL_RANGE)
     _, frames = samples(RAMP, 1, video=48)[0]
-    assert frames.shape == (probes.WINDOW, 48, 48) and frames.dtype == np.uint8
+    assert frames.shape == (datasets.WINDOW, 48, 48) and frames.dtype == np.uint8
 
 
 def test_samples_are_reproducible_from_their_seed():
@@ -44,18 +44,18 @@ def test_velocities_are_in_screen_units_per_second():
     for states, _ in samples(NO_OP_ID, 20):
         moved = np.diff(states[:, 2:4], axis=0)
         mean_velocity = (states[:-1, 4:6] + states[1:, 4:6]) / 2
-        np.testing.assert_allclose(moved, mean_velocity * probes.STEPS_PER_SAMPLE * TIME_STEP, atol=1e-3)
+        np.testing.assert_allclose(moved, mean_velocity * datasets.STEPS_PER_SAMPLE * TIME_STEP, atol=1e-3)
 
 
 @pytest.mark.parametrize("contact, window", [(None, (1, 8)), (0, (0, 7)), (3, (0, 7)), (4, (1, 8)), (5, (2, 9)), (8, (2, 9))])
 def test_the_window_is_centred_on_the_first_contact_and_shifted_to_fit(contact, window):
-    assert probes.contact_window(contact) == slice(*window)
+    assert datasets.contact_window(contact) == slice(*window)
 
 
 def test_a_probe_thrown_at_the_no_op_passes_through_its_position_inside_the_window():
     for states, _ in samples(NO_OP_ID, 50):
         distances = np.hypot(*(states[:, 2:4] - states[:, :2]).T)
-        assert distances.min() <= probes.NO_OP_REACH
+        assert distances.min() <= datasets.NO_OP_REACH
 
 
 def test_most_probes_touch_a_big_tool_on_their_first_throw():
@@ -65,7 +65,7 @@ def test_most_probes_touch_a_big_tool_on_their_first_throw():
         start = states[0]
         distance = math.dist(start[:2], start[2:4])
         speed = math.hypot(*start[4:6]) * 42
-        throws.append(speed <= probes.SPEED_SCALE * (1 + distance + 0.3) * probes.SPEED_JITTER[1])
+        throws.append(speed <= datasets.SPEED_SCALE * (1 + distance + 0.3) * datasets.SPEED_JITTER[1])
     assert np.mean(throws) > 0.6
 
 

@@ -9,12 +9,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from actgen.datasets import ActionDataset, dataset_exists, generate, read_manifest
 from actgen.envs.gridworld.config import GridDatasetConfig
+from actgen.envs.gridworld.datasets import generate_datasets, manifest, trajectories
 from actgen.envs.gridworld.dynamics import DIRECTION_DELTAS, MOVES_PER_ACTION, NUM_ACTIONS, macro_moves
 from actgen.envs.gridworld.suite import ground_truth_features
 from actgen.errors import UserError
-from actgen.probes.gridworld import generate_datasets, manifest, trajectories
-from actgen.probes.store import ActionDataset, dataset_exists, generate, read_manifest
 
 TRAJECTORIES = 16
 SEED = 3

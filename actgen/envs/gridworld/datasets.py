@@ -19,7 +19,7 @@ from actgen.envs.gridworld.dynamics import (
     NUM_ACTIONS,
     macro_moves,
 )
-from actgen.probes.store import ActionDataset, Manifest, action_rng, generate
+from actgen.datasets import ActionDataset, Manifest, action_rng, generate
 
 
 def manifest(config: GridDatasetConfig, seed: int) -> Manifest:

@@ -1,1 +1,0 @@
-"""Action-dataset generators: how each environment's actions are observed (paper §3.2)."""

@@ -1,0 +1,88 @@
+"""`EnvSuite.spec`: what the policy sees and emits, known without building an env, and equal to what the env does."""
+
+import numpy as np
+import pytest
+
+from actgen.config import load_config
+from actgen.envs.action_sets import UniformSets
+from actgen.envs.create.env import CreateEnv, state_vector
+from actgen.envs.create.levels import LEVELS
+from actgen.envs.registry import ENVS
+from actgen.envs.spec import ActionHead
+from actgen.envs.suite import get_suite
+from actgen.errors import UserError
+
+VARIANTS = [
+    ("gridworld", []),
+    ("recommender", []),
+    ("create", ["create.observation=state"]),
+    ("create", ["create.observation=image", "create.frame_stack=2"]),
+    ("stacking", ["stacking.observation=state"]),
+    ("stacking", ["stacking.observation=image"]),
+]
+
+
+@pytest.mark.parametrize(("env", "overrides"), VARIANTS, ids=[f"{env}-{'-'.join(o) or 'default'}" for env, o in VARIANTS])
+def test_the_spec_describes_the_env_the_suite_builds(env, overrides):
+    run = load_config(env, "smoke", overrides)
+    suite = get_suite(env)
+    spec = suite.spec(run)
+    vector = suite.make_vector_env(run, 1, UniformSets(suite.splits(run).train, run.sampling.set_size))
+    try:
+        obs = vector.reset(seed=0)
+        assert spec.observation_space == vector.observation_space
+        assert obs.shape[1:] == spec.observation_space.shape and obs.dtype == spec.observation_space.dtype
+        assert spec.head == vector.head
+        assert (spec.name, spec.metric, spec.num_actions) == (env, suite.metric, suite.num_actions)
+        assert (spec.set_size, spec.eval_set_size) == (run.sampling.set_size, run.sampling.eval_set_size) == (vector.set_size, run.sampling.eval_set_size)
+    finally:
+        vector.close()
+
+
+def test_the_action_heads_say_what_each_env_decides():
+    heads = {name: get_suite(name).head for name in ENVS}
+    assert heads["gridworld"] == heads["recommender"] == ActionHead()
+    assert (heads["create"].param_dim, heads["create"].stop_choice) == (2, False)
+    assert (heads["stacking"].param_dim, heads["stacking"].stop_choice) == (1, True)
+    assert heads["stacking"].choices(20) == 21 and heads["create"].choices(50) == 50
+
+
+def test_an_action_head_refuses_what_cannot_be():
+    with pytest.raises(ValueError):
+        ActionHead(param_dim=1, param_low=1.0, param_high=-1.0)
+    with pytest.raises(ValueError):
+        ActionHead(params_may_depend_on_choice=True)
+
+
+@pytest.mark.parametrize("level", LEVELS)
+def test_the_create_state_size_is_the_length_of_the_state_vector_in_every_level(level):
+    env = CreateEnv(level, observation="state", state_tool_slots=3)
+    env.reset(seed=0)
+    assert env.observation_space.shape == (len(state_vector(env.game, 3)),)
+
+
+@pytest.mark.parametrize(("env", "overrides", "missing"), [
+    ("recommender", ["embedding.method=hvae"], "recommender has no learned action embedder"),
+    ("create", ["embedding.method=hvae", "create.embedding_input=video"], "learned embedder of CREATE videos"),
+])
+def test_a_run_an_env_cannot_do_is_refused_in_one_line_before_any_work(env, overrides, missing, tmp_path):
+    run = load_config(env, "smoke", overrides)
+    with pytest.raises(UserError, match=missing) as caught:
+        get_suite(env).check(run)
+    assert "\n" not in str(caught.value)
+
+
+REFUSED_PRESETS = {"stacking"}
+"""Envs whose presets ask for a learned embedder that does not exist yet (stacking's pictures)."""
+
+
+@pytest.mark.parametrize("env", ENVS)
+@pytest.mark.parametrize("preset", ["smoke", "local", "paper"])
+def test_a_preset_runs_or_is_refused_at_once_with_what_to_change(env, preset):
+    run = load_config(env, preset)
+    if env not in REFUSED_PRESETS:
+        get_suite(env).check(run)
+        return
+    with pytest.raises(UserError, match="use --set embedding.method=ground_truth"):
+        get_suite(env).check(run)
+    get_suite(env).check(load_config(env, preset, ["embedding.method=ground_truth"]))
