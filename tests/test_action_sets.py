@@ -106,3 +106,14 @@ def test_uneven_clusters_and_labels_that_are_not_0_to_k():
 def test_impossible_samplers_are_refused(make):
     with pytest.raises(ValueError):
         make()
+
+
+def test_an_episode_set_is_the_one_given_in_the_options_or_else_a_draw():
+    sampler = UniformSets(np.arange(100), 5)
+    given = np.array([7, 3, 9, 1, 0])
+    chosen = sampler.episode_set({"action_set": given}, np.random.default_rng(0))
+    assert chosen.tolist() == given.tolist() and chosen.dtype == np.int64 and chosen is not given
+    drawn = sampler.episode_set(None, np.random.default_rng(4))
+    assert drawn.tolist() == sampler.sample(np.random.default_rng(4)).tolist()
+    with pytest.raises(ValueError, match="5 ids"):
+        sampler.episode_set({"action_set": given[:4]}, np.random.default_rng(0))

@@ -20,6 +20,16 @@ class ActionSetSampler(ABC):
     def sample(self, rng: np.random.Generator) -> np.ndarray:
         """An int64 array of `set_size` distinct global action ids."""
 
+    def episode_set(self, options: dict | None, rng: np.random.Generator) -> np.ndarray:
+        """The set of an episode a gymnasium `reset` starts: `options["action_set"]` where given
+        (it must hold `set_size` ids), otherwise a draw from `rng`."""
+        if not options or "action_set" not in options:
+            return self.sample(rng)
+        action_set = np.asarray(options["action_set"], dtype=np.int64).copy()
+        if action_set.shape != (self.set_size,):
+            raise ValueError(f"action_set must hold {self.set_size} ids")
+        return action_set
+
 
 class FixedSet(ActionSetSampler):
     """The same set every episode, in the given order (the "no changing action sets" variant)."""

@@ -46,13 +46,7 @@ class RecommenderEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        options = options or {}
-        if "action_set" in options:
-            self.action_set = np.asarray(options["action_set"], dtype=np.int64).copy()
-            if self.action_set.shape != (self.sampler.set_size,):
-                raise ValueError(f"action_set must hold {self.sampler.set_size} ids")
-        else:
-            self.action_set = self.sampler.sample(self.np_random)
+        self.action_set = self.sampler.episode_set(options, self.np_random)
         self.users.reset(self._one, self.np_random)
         return self.users.observe()[0], {"action_set": self.action_set.copy()}
 
