@@ -1,6 +1,7 @@
 """The bus on real zenoh sessions over loopback: the default session config, late joiners served by
-the queryables, liveliness tokens that come and go with nodes, inboxes that count what they
-reject, the control key, and the key expressions."""
+the queryables, liveliness tokens that come and go with nodes (one service's or the whole run's), inboxes
+that count what they reject, raw inboxes that keep payloads as they came, the control key, and the key
+expressions."""
 
 from __future__ import annotations
 
@@ -153,6 +154,41 @@ def test_a_watcher_that_joins_late_sees_the_nodes_already_there(endpoint):
     with node(endpoint, "actor", "actor-7"), node(endpoint, "learner") as learner:
         actors = learner.watch("actor")
         eventually(lambda: actors.poll() == {"actor-7"}, "the existing token")
+
+
+def test_a_run_watch_names_every_service_instance_and_reports_each_coming_and_going(endpoint):
+    with node(endpoint, "actor", "actor-2"), node(endpoint, "recorder") as recorder:
+        presence = recorder.watch_run()
+        seen: list[tuple[str, bool]] = []
+        eventually(lambda: seen.extend(presence.changes()) or {"actor/actor-2", "recorder/0"} <= presence.alive, "the tokens already there")
+        ghost = recorder.hold_token("learner", "ghost")
+        eventually(lambda: seen.extend(presence.changes()) or "learner/ghost" in presence.alive, "the held token")
+        ghost.undeclare()
+        eventually(lambda: seen.extend(presence.changes()) or "learner/ghost" not in presence.alive, "the token's deletion")
+    assert ("actor/actor-2", True) in seen and seen[-2:] == [("learner/ghost", True), ("learner/ghost", False)]
+    assert presence.departed == ["learner/ghost"]
+
+
+def test_a_raw_inbox_gives_every_payload_as_it_came_undecoded(endpoint):
+    with node(endpoint, "recorder") as recorder, node(endpoint, "actor", "actor-0") as actor:
+        inbox = recorder.raw_inbox(recorder.keys.everything, capacity=16)
+        publisher = actor.publisher(actor.keys.frames("actor-0"), reliable=True)
+        eventually(lambda: publisher.matching_status.matching, "the subscription at the publisher")
+        payloads = [b"\x93 not an actgen message", encode(schemas.CONTROL, {"command": "stop", "reason": "test"}), b"third"]
+        for payload in payloads:
+            publisher.put(payload)
+        received: list = []
+
+        def take_two() -> bool:
+            batch = list(inbox.arrivals(limit=2))
+            assert len(batch) <= 2
+            received.extend(batch)
+            return len(received) == len(payloads)
+
+        eventually(take_two, "the three payloads, two at a time")
+        assert received == [(actor.keys.frames("actor-0"), payload) for payload in payloads]
+        assert recorder.rejections.total() == 0
+        inbox.close()
 
 
 def test_an_inbox_counts_and_drops_what_it_rejects_and_keeps_the_rest(endpoint):

@@ -1,5 +1,9 @@
 """A service's presence on the bus: liveliness, publishers, inboxes, latest-value servers, metrics.
 
+This is the only way onto the bus for services and tools: nothing outside `actgen/bus/` touches
+zenoh. Readers that keep payloads as they came (the recorder) or decode them on their own terms
+(the fuzzer) take raw inboxes; the other services take inboxes that decode against a schema.
+
 Subscribers and queryables get channels, never callbacks: the service's own threads make every
 zenoh call (reference libraries.md B4). Every message that arrives is decoded against its schema;
 rejections are counted by reason and published with the service's metrics.
@@ -10,7 +14,7 @@ from __future__ import annotations
 import math
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 import zenoh
@@ -34,7 +38,7 @@ class Node:
         self.service = service
         self.instance = instance
         self.rejections = RejectionCounter(f"{service}/{instance}")
-        self.token = session.liveliness().declare_token(self.keys.alive(service, instance))
+        self.token = self.hold_token(service, instance)
         self._metrics = session.declare_publisher(self.keys.metrics(service, instance))
         self._servers: list[LatestServer] = []
         # A ring: a flood of stops while the service is busy drops old ones instead of blocking the session.
@@ -55,6 +59,10 @@ class Node:
         """Messages of `schema` on `key`, queued in a channel (a ring of `capacity` if latest_only)."""
         handler = zenoh.handlers.RingChannel(capacity) if latest_only else zenoh.handlers.FifoChannel(capacity)
         return Inbox(self, self.session.declare_subscriber(key, handler), schema)
+
+    def raw_inbox(self, key: str, capacity: int = 256) -> RawInbox:
+        """Messages on `key` as they arrived, undecoded, queued in a channel of `capacity`."""
+        return RawInbox(self.session.declare_subscriber(key, zenoh.handlers.FifoChannel(capacity)))
 
     def serve_latest(self, key: str) -> LatestServer:
         """Answer queries on `key` with the latest payload given to `update` (late joiners)."""
@@ -136,6 +144,14 @@ class Node:
         """The live instances of `service`, from their liveliness tokens."""
         return Liveliness(self.session, self.keys.alive(service, "*"))
 
+    def watch_run(self) -> Liveliness:
+        """Every service instance of the run that holds a liveliness token, named `service/instance`."""
+        return Liveliness(self.session, self.keys.alive(), name_chunks=2)
+
+    def hold_token(self, service: str, instance: str) -> zenoh.LivelinessToken:
+        """A liveliness token that says `service/instance` is on the bus, until it is undeclared."""
+        return self.session.liveliness().declare_token(self.keys.alive(service, instance))
+
     def close(self) -> None:
         for server in self._servers:
             server.close()
@@ -165,6 +181,28 @@ class Inbox:
             except Rejected as rejected:
                 self.node.rejections.add(rejected, key)
         return messages
+
+
+class RawInbox:
+    """Payloads from a subscriber's channel as they arrived, with their keys, for readers that keep
+    them as they are or decode them on their own terms."""
+
+    def __init__(self, subscriber: zenoh.Subscriber):
+        self.subscriber = subscriber
+
+    def arrivals(self, limit: int | None = None) -> Iterator[tuple[str, bytes]]:
+        """The messages waiting now (at most `limit`), as (key, payload), taken from the channel
+        one at a time as the caller reads on: a reader holds one payload at a time, not a batch."""
+        taken = 0
+        while limit is None or taken < limit:
+            sample = self.subscriber.try_recv()
+            if sample is None:
+                return
+            taken += 1
+            yield str(sample.key_expr), sample.payload.to_bytes()
+
+    def close(self) -> None:
+        self.subscriber.undeclare()
 
 
 class LatestServer:
@@ -197,19 +235,31 @@ class LatestServer:
 
 
 class Liveliness:
-    """Which instances of a service hold a liveliness token, updated by `poll`."""
+    """Who holds a liveliness token under a key, updated by `poll` or `changes`. A holder is named by
+    the last `name_chunks` chunks of its token's key: its instance when one service is watched,
+    `service/instance` when the whole run is."""
 
-    def __init__(self, session: zenoh.Session, key: str):
+    def __init__(self, session: zenoh.Session, key: str, name_chunks: int = 1):
         self.subscriber = session.liveliness().declare_subscriber(key, zenoh.handlers.FifoChannel(256), history=True)
+        self.name_chunks = name_chunks
         self.alive: set[str] = set()
         self.departed: list[str] = []
 
-    def poll(self) -> set[str]:
+    def changes(self) -> list[tuple[str, bool]]:
+        """The tokens that came (True) or went (False) since the last look, in order, by holder."""
+        changes = []
         while (sample := self.subscriber.try_recv()) is not None:
-            instance = str(sample.key_expr).rsplit("/", 1)[-1]
-            if sample.kind == zenoh.SampleKind.PUT:
-                self.alive.add(instance)
-            elif instance in self.alive:
-                self.alive.discard(instance)
-                self.departed.append(instance)
+            holder = "/".join(str(sample.key_expr).split("/")[-self.name_chunks:])
+            came = sample.kind == zenoh.SampleKind.PUT
+            if came:
+                self.alive.add(holder)
+            elif holder in self.alive:
+                self.alive.discard(holder)
+                self.departed.append(holder)
+            changes.append((holder, came))
+        return changes
+
+    def poll(self) -> set[str]:
+        """The holders present now."""
+        self.changes()
         return self.alive
