@@ -10,14 +10,12 @@ import logging
 import time
 from pathlib import Path
 
-import zenoh
-
 from actgen.bus.codec import Rejected
 from actgen.bus.node import Node
 from actgen.config import RunConfig, load_saved_config
 from actgen.record.writer import PARTIAL_SUFFIX, RECORD_DIR, RunRecorder
 from actgen.runs import CONFIG_FILE
-from services.recorder.lifetime import BATCH, ObserverLifetime, RunPresence, observe
+from services.observer import BATCH, ObserverLifetime, observe
 
 log = logging.getLogger("actgen.recorder")
 
@@ -30,8 +28,8 @@ def record_dir(run_dir: Path, instance: str) -> Path:
 class RecorderService:
     def __init__(self, node: Node, run: RunConfig, run_dir: Path, instance: str):
         self.node = node
-        self.subscriber = node.session.declare_subscriber(node.keys.everything, zenoh.handlers.FifoChannel(run.record.queue))
-        self.presence = RunPresence(node)
+        self.inbox = node.raw_inbox(node.keys.everything, capacity=run.record.queue)
+        self.presence = node.watch_run()
         self.lifetime = ObserverLifetime(node, self.presence, run.record.linger_seconds)
         # The run's config as saved, not this process's copy (which has its own bus endpoints).
         saved = load_saved_config(run_dir / CONFIG_FILE)
@@ -44,15 +42,15 @@ class RecorderService:
         observe(self)
 
     def drain(self) -> int:
-        for service, instance, alive in self.presence.poll():
+        for holder, alive in self.presence.changes():
+            service, instance = holder.split("/")
             self.recorder.record_liveliness(service, instance, alive, time.time_ns())
         received = 0
-        while received < BATCH and (sample := self.subscriber.try_recv()) is not None:
+        for key, payload in self.inbox.arrivals(limit=BATCH):
             received += 1
-            key = str(sample.key_expr)
             topic = self.node.keys.topic_of(key)
             try:
-                body = self.recorder.record(topic, sample.payload.to_bytes(), time.time_ns())
+                body = self.recorder.record(topic, payload, time.time_ns())
             except Rejected as rejected:
                 self.node.rejections.add(rejected, key)
                 continue

@@ -12,7 +12,7 @@ from actgen.config import RunConfig
 from actgen.record.channels import CHANNELS, topic_pattern
 from actgen.record.output import VIEW_FILE, RerunOutput, has_display, set_aside, start_viewer
 from actgen.record.view import SHOWN, RunView
-from services.recorder.lifetime import BATCH, ObserverLifetime, RunPresence, observe
+from services.observer import BATCH, ObserverLifetime, observe
 
 log = logging.getLogger("actgen.viewer")
 
@@ -35,7 +35,7 @@ class ViewerService:
         root = node.keys.root
         self.inboxes = [node.inbox(f"{root}/{topic_pattern(kind)}", CHANNELS[kind].schema, capacity=run.record.queue) for kind in SHOWN]
         self.control = node.inbox(node.keys.control, schemas.CONTROL, capacity=16)
-        self.presence = RunPresence(node)
+        self.presence = node.watch_run()
         self.lifetime = ObserverLifetime(node, self.presence, run.record.linger_seconds)
         kept = set_aside(run_dir / VIEW_FILE)
         if kept is not None:

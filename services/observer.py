@@ -1,5 +1,5 @@
-"""How long the recorder and the viewer stay: to the very end of the run, so that they get the
-last message of every other service. Shared by both.
+"""The observers' loop, and how long the recorder and the viewer stay: to the very end of the run,
+so that they get the last message of every other service. Shared by both.
 
 They stop at once when asked directly (a signal, or the launcher in-process). A stop on the bus
 (`control`) is meant for the services that do the work; after one, an observer keeps receiving
@@ -12,9 +12,7 @@ import time
 from collections.abc import Callable
 from typing import Protocol
 
-import zenoh
-
-from actgen.bus.node import POLL_SECONDS, Node
+from actgen.bus.node import POLL_SECONDS, Liveliness, Node
 
 OBSERVERS = ("recorder", "viewer", "launcher")
 """Services that outlast the run's work: they are not waited for."""
@@ -24,35 +22,11 @@ BATCH = 256
 """Messages taken from a channel between looks at the clock (flushes, metrics, stop)."""
 
 
-class RunPresence:
-    """Which services of the run hold a liveliness token, from the tokens' comings and goings."""
-
-    def __init__(self, node: Node):
-        self.subscriber = node.session.liveliness().declare_subscriber(node.keys.alive(), zenoh.handlers.FifoChannel(256), history=True)
-        self.alive: set[tuple[str, str]] = set()
-
-    def poll(self) -> list[tuple[str, str, bool]]:
-        """The changes since the last poll: (service, instance, alive)."""
-        changes = []
-        while (sample := self.subscriber.try_recv()) is not None:
-            service, instance = str(sample.key_expr).split("/")[-2:]
-            alive = sample.kind == zenoh.SampleKind.PUT
-            if alive:
-                self.alive.add((service, instance))
-            else:
-                self.alive.discard((service, instance))
-            changes.append((service, instance, alive))
-        return changes
-
-    def workers(self) -> set[tuple[str, str]]:
-        """The live services that are not observers."""
-        return {(service, instance) for service, instance in self.alive if service not in OBSERVERS}
-
-
 class ObserverLifetime:
     """Decides when an observer is done (see the module's docstring)."""
 
-    def __init__(self, node: Node, presence: RunPresence, linger_seconds: float, clock: Callable[[], float] = time.monotonic):
+    def __init__(self, node: Node, presence: Liveliness, linger_seconds: float, clock: Callable[[], float] = time.monotonic):
+        """`presence` is the run's, from `Node.watch_run` (the caller polls it)."""
         self.node = node
         self.presence = presence
         self.linger_seconds = linger_seconds
@@ -69,7 +43,11 @@ class ObserverLifetime:
             return True
         if self.stop_seen_at is None:
             return False
-        return not self.presence.workers() or self.clock() - self.stop_seen_at >= self.linger_seconds
+        return not self._workers_present() or self.clock() - self.stop_seen_at >= self.linger_seconds
+
+    def _workers_present(self) -> bool:
+        """Whether a service that is not an observer still holds its token."""
+        return any(holder.split("/")[0] not in OBSERVERS for holder in self.presence.alive)
 
 
 class Observer(Protocol):
