@@ -22,7 +22,6 @@ from collections import Counter
 from pathlib import Path
 
 import numpy as np
-import zenoh
 
 from actgen.bus import schemas
 from actgen.bus.codec import Rejected, Schema, decode
@@ -40,20 +39,18 @@ GHOST_INSTANCE = "fuzz-ghost"
 
 def sniff_rollout(node: Node, timeout: float) -> dict:
     """The first valid rollout an actor publishes."""
-    subscriber = node.session.declare_subscriber(node.keys.rollouts(), zenoh.handlers.FifoChannel(16))
+    rollouts = node.raw_inbox(node.keys.rollouts(), capacity=16)
     deadline = time.monotonic() + timeout
     try:
         while time.monotonic() < deadline:
-            sample = subscriber.try_recv()
-            if sample is None:
-                time.sleep(POLL_SECONDS)
-                continue
-            try:
-                return decode(sample.payload.to_bytes(), schemas.ROLLOUT)
-            except Rejected:
-                continue
+            for _, payload in rollouts.arrivals():
+                try:
+                    return decode(payload, schemas.ROLLOUT)
+                except Rejected:
+                    continue
+            time.sleep(POLL_SECONDS)
     finally:
-        subscriber.undeclare()
+        rollouts.close()
     raise UserError(f"no rollout on {node.keys.rollouts()} within {timeout:.0f} s: is the run going?")
 
 
@@ -70,13 +67,13 @@ class RejectionWatch:
     """The rejection counts each service last published in its metrics, by reason."""
 
     def __init__(self, node: Node):
-        self.subscriber = node.session.declare_subscriber(node.keys.metrics(), zenoh.handlers.FifoChannel(65536))
+        self.inbox = node.raw_inbox(node.keys.metrics(), capacity=65536)
         self.counts: dict[str, dict[str, int]] = {}
 
     def poll(self) -> dict[str, dict[str, int]]:
-        while (sample := self.subscriber.try_recv()) is not None:
+        for _, payload in self.inbox.arrivals():
             try:
-                body = decode(sample.payload.to_bytes(), schemas.METRICS)
+                body = decode(payload, schemas.METRICS)
             except Rejected:  # our own hostile metrics
                 continue
             counts = {key.removeprefix("rejected/"): int(value) for key, value in body["values"].items() if key.startswith("rejected/")}
@@ -107,13 +104,12 @@ def counted_since(before: dict[str, dict[str, int]], after: dict[str, dict[str, 
 def fuzz(node: Node, seed: int, timeout: float, oversized_limit: int | None, quiet_seconds: float) -> dict:
     rng = np.random.default_rng(seed)
     watch = RejectionWatch(node)
-    ghosts = [node.session.liveliness().declare_token(node.keys.alive(service, GHOST_INSTANCE)) for service in GHOSTS]
+    ghosts = [node.hold_token(service, GHOST_INSTANCE) for service in GHOSTS]
     report = {"sent": {}, "expected": {}}
     found = targets(node, timeout)
     before = watch.settle(quiet_seconds, timeout)
     for topic, (schema, body) in found.items():
-        publisher = node.session.declare_publisher(f"{node.keys.root}/{topic}", congestion_control=zenoh.CongestionControl.BLOCK,
-                                                   reliability=zenoh.Reliability.RELIABLE)
+        publisher = node.publisher(f"{node.keys.root}/{topic}", reliable=True)
         messages = hostile_messages(schema, body, rng, oversized_limit)
         for message in messages:
             publisher.put(message.payload)
