@@ -79,19 +79,20 @@ def _add_run_options(parser: argparse.ArgumentParser) -> None:
 
 def _prepare_run(args: argparse.Namespace):
     from actgen.config import load_config
-    from actgen.runs import prepare_run_dir
+    from actgen.runs import RunDir
 
     config = load_config(args.env, args.preset, args.overrides, seed=args.seed)
-    prepare_run_dir(args.run, config)
+    RunDir(args.run).prepare(config)
     return config
 
 
 def _datasets(args: argparse.Namespace) -> int:
     from actgen.envs.suite import get_suite
+    from actgen.runs import RunDir
 
     config = _prepare_run(args)
     get_suite(config.env).generate_datasets(config, args.run, progress=not args.quiet)
-    print(f"datasets ready in {args.run / 'datasets'}")
+    print(f"datasets ready in {RunDir(args.run).datasets_dir}")
     return 0
 
 
@@ -125,15 +126,15 @@ def _eval(args: argparse.Namespace) -> int:
 
 
 def _run_policy(args: argparse.Namespace):
-    from actgen.config import load_saved_config
     from actgen.embedding.table import EmbeddingTable
-    from actgen.runs import CONFIG_FILE, load_policy_weights
+    from actgen.runs import RunDir
 
     if args.version is not None:
         raise UserError("--version goes with --from-mcap; with --run, choose --weights best or latest")
-    config = load_saved_config(args.run / CONFIG_FILE)
-    table = EmbeddingTable.load(args.run / "embeddings.npz")
-    version, tensors = load_policy_weights(args.run, args.weights)
+    run_dir = RunDir(args.run)
+    config = run_dir.read_config()
+    table = EmbeddingTable.load(run_dir.embeddings)
+    version, tensors = run_dir.load_policy_weights(args.weights)
     return config, table, version, tensors
 
 

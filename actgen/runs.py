@@ -5,52 +5,211 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import safetensors.numpy
 import torch
 from safetensors import safe_open
 
-from actgen.config import RunConfig
+from actgen.config import RunConfig, load_saved_config
 from actgen.errors import UserError
-from actgen.fileio import atomic_write_bytes, ensure_writable_dir
+from actgen.fileio import atomic_write_bytes, atomic_write_json, ensure_writable_dir
 from actgen.ppo.learner import load_checkpoint_state
 
-CONFIG_FILE = "config.json"
-LAUNCHER_FILE = "launcher.json"
-"""Where a running launcher says how to reach its bus (removed when it ends)."""
 
+class RunDir:
+    """One run's directory and the one place that names its files.
 
-def prepare_run_dir(run_dir: str | Path, config: RunConfig) -> Path:
-    """Create the run directory (checking it is writable) and save the resolved config in it."""
-    directory = ensure_writable_dir(run_dir)
-    atomic_write_bytes(directory / CONFIG_FILE, config.to_json().encode() + b"\n")
-    return directory
+    Its paths are those of the README's "What a run writes" table, one property (or method, for
+    those with a name in them) per entry; nothing else spells a run directory's file names. It
+    also reads and writes the files that belong to the run rather than to one component: the
+    config, the best validated weights, the results and the launcher's address. Every write is
+    atomic (`actgen.fileio`). It is a path-like, so it can be given wherever a path is expected.
+    """
 
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
 
-def run_id_of(run_dir: str | Path) -> str:
-    """The bus name of a run: its directory's name, with anything but ASCII letters, digits, '_',
-    '.' and '-' replaced by '_'."""
-    name = Path(run_dir).resolve().name
-    return "".join(c if (c.isascii() and c.isalnum()) or c in "_.-" else "_" for c in name) or "run"
+    def __fspath__(self) -> str:
+        return os.fspath(self.path)
 
+    def __str__(self) -> str:
+        return str(self.path)
 
-def write_launcher_address(run_dir: str | Path, endpoint: str, run_id: str) -> None:
-    atomic_write_bytes(Path(run_dir) / LAUNCHER_FILE, json.dumps({"endpoint": endpoint, "run_id": run_id, "pid": os.getpid()}).encode() + b"\n")
+    def __repr__(self) -> str:
+        return f"RunDir({str(self.path)!r})"
 
+    @property
+    def run_id(self) -> str:
+        """The bus name of the run: the directory's name, with anything but ASCII letters, digits,
+        '_', '.' and '-' replaced by '_'."""
+        name = self.path.resolve().name
+        return "".join(c if (c.isascii() and c.isalnum()) or c in "_.-" else "_" for c in name) or "run"
 
-def read_launcher_address(run_dir: str | Path) -> tuple[str, str]:
-    """(endpoint, run id) of the launcher running `run_dir` on this machine; a UserError when none is."""
-    path = Path(run_dir) / LAUNCHER_FILE
-    try:
-        address = json.loads(path.read_text())
-        endpoint, run_id, pid = str(address["endpoint"]), str(address["run_id"]), int(address["pid"])
-    except FileNotFoundError:
-        raise UserError(f"no launcher is running {run_dir} (no {path})") from None
-    except (OSError, ValueError, KeyError, TypeError) as error:
-        raise UserError(f"cannot read {path}: {error}") from None
-    if not _process_exists(pid):
-        raise UserError(f"no launcher is running {run_dir}: process {pid} of {path} is gone (the launcher was killed)")
-    return endpoint, run_id
+    @property
+    def config(self) -> Path:
+        """The resolved config of the run."""
+        return self.path / "config.json"
+
+    @property
+    def datasets_dir(self) -> Path:
+        """Where the action datasets of the run's environment are."""
+        return self.path / "datasets"
+
+    def datasets(self, name: str) -> Path:
+        """One action dataset: chunked `.npy` files and a `manifest.json`."""
+        return self.datasets_dir / name
+
+    @property
+    def splits(self) -> Path:
+        """Train / validation / test action ids."""
+        return self.path / "splits.npz"
+
+    @property
+    def embeddings(self) -> Path:
+        """The embedding of every action (`actgen.embedding.table`)."""
+        return self.path / "embeddings.npz"
+
+    @property
+    def embedding_quality(self) -> Path:
+        """Linear probes of the embeddings on test actions, cluster sizes, time, memory."""
+        return self.path / "embedding_quality.json"
+
+    @property
+    def embedder_dir(self) -> Path:
+        return self.path / "embedder"
+
+    @property
+    def embedder_model(self) -> Path:
+        """The trained embedder's weights."""
+        return self.embedder_dir / "model.safetensors"
+
+    @property
+    def embedder_description(self) -> Path:
+        """What the trained embedder was trained with (its settings and their fingerprint)."""
+        return self.embedder_dir / "model.json"
+
+    @property
+    def embedder_checkpoint(self) -> Path:
+        """The embedder's training state, which an interrupted training resumes from."""
+        return self.embedder_dir / "checkpoint.pt"
+
+    @property
+    def learner_checkpoint(self) -> Path:
+        """The learner: policy, optimiser, RNG, version (it resumes from this)."""
+        return self.path / "checkpoints" / "learner.pt"
+
+    @property
+    def best_weights(self) -> Path:
+        """The best validated policy, with its version and validation score."""
+        return self.path / "checkpoints" / "best.safetensors"
+
+    @property
+    def results(self) -> Path:
+        """The final evaluation."""
+        return self.path / "results.json"
+
+    @property
+    def logs_dir(self) -> Path:
+        return self.path / "logs"
+
+    def log(self, label: str) -> Path:
+        """The log of one service process (`learner`, `actor-0`, ...)."""
+        return self.logs_dir / f"{label}.log"
+
+    def record_dir(self, instance: str = "0") -> Path:
+        """Where a recorder writes its MCAP files: `record/`, or `record/<instance>/` for a
+        second recorder of the run."""
+        record = self.path / "record"
+        return record if instance == "0" else record / instance
+
+    @property
+    def view(self) -> Path:
+        """The live viewer's rerun recording."""
+        return self.path / "view.rrd"
+
+    @property
+    def launcher(self) -> Path:
+        """While a launcher runs: how to reach its bus (removed when it ends)."""
+        return self.path / "launcher.json"
+
+    def prepare(self, config: RunConfig) -> RunDir:
+        """Create the directory (checking it is writable) and save the resolved config in it."""
+        ensure_writable_dir(self.path)
+        atomic_write_bytes(self.config, config.to_json().encode() + b"\n")
+        return self
+
+    def read_config(self) -> RunConfig:
+        return load_saved_config(self.config)
+
+    def save_best_weights(self, version: int, tensors: dict[str, np.ndarray], score: float) -> None:
+        """Keep `tensors` as the best validated policy, with its version and validation score."""
+        metadata = {"version": str(version), "score": repr(score)}
+        atomic_write_bytes(self.best_weights, safetensors.numpy.save(tensors, metadata=metadata))
+
+    def saved_best(self) -> tuple[float, int, dict[str, np.ndarray]] | None:
+        """(validation score, version, tensors) of the best weights saved, None when there are
+        none or they carry no score."""
+        if not self.best_weights.exists():
+            return None
+        version, metadata, tensors = self._read_best_weights()
+        score = metadata.get("score")
+        return None if score is None else (float(score), version, tensors)
+
+    def load_policy_weights(self, which: str) -> tuple[int, dict[str, np.ndarray]]:
+        """(version, tensors) of the run's policy: the best validated ("best") or the learner's latest."""
+        if which == "best":
+            version, _, tensors = self._read_best_weights()
+            return version, tensors
+        state = load_checkpoint_state(self.learner_checkpoint, torch.device("cpu"))
+        return int(state["version"]), {name: tensor.numpy() for name, tensor in state["policy"].items()}
+
+    def _read_best_weights(self) -> tuple[int, dict[str, str], dict[str, np.ndarray]]:
+        """(version, metadata, tensors) of the best weights; a UserError when missing or damaged."""
+        path = self.best_weights
+        try:
+            with safe_open(path, framework="numpy") as weights:
+                metadata = weights.metadata()
+                return int(metadata["version"]), metadata, {name: weights.get_tensor(name) for name in weights.keys()}
+        except FileNotFoundError:
+            raise UserError(f"no best weights at {path}: has the run validated a version yet?") from None
+        except Exception as error:  # safetensors raises its own types for a damaged file
+            raise UserError(f"corrupt weights file {path}: {error}") from None
+
+    def write_results(self, results: dict[str, Any]) -> None:
+        atomic_write_json(self.results, results)
+
+    def read_results(self) -> dict[str, Any]:
+        try:
+            return json.loads(self.results.read_text())
+        except FileNotFoundError:
+            raise UserError(f"no results at {self.results}: the run has not finished its final evaluation") from None
+        except (OSError, ValueError) as error:
+            raise UserError(f"cannot read {self.results}: {error}") from None
+
+    def write_launcher_address(self, endpoint: str) -> None:
+        """Say how to reach this process's bus router, for `deploy/control.sh`."""
+        address = {"endpoint": endpoint, "run_id": self.run_id, "pid": os.getpid()}
+        atomic_write_bytes(self.launcher, json.dumps(address).encode() + b"\n")
+
+    def remove_launcher_address(self) -> None:
+        self.launcher.unlink(missing_ok=True)
+
+    def read_launcher_address(self) -> tuple[str, str]:
+        """(endpoint, run id) of the launcher running this directory on this machine; a UserError
+        when none is."""
+        path = self.launcher
+        try:
+            address = json.loads(path.read_text())
+            endpoint, run_id, pid = str(address["endpoint"]), str(address["run_id"]), int(address["pid"])
+        except FileNotFoundError:
+            raise UserError(f"no launcher is running {self.path} (no {path})") from None
+        except (OSError, ValueError, KeyError, TypeError) as error:
+            raise UserError(f"cannot read {path}: {error}") from None
+        if not _process_exists(pid):
+            raise UserError(f"no launcher is running {self.path}: process {pid} of {path} is gone (the launcher was killed)")
+        return endpoint, run_id
 
 
 def _process_exists(pid: int) -> bool:
@@ -61,23 +220,3 @@ def _process_exists(pid: int) -> bool:
     except PermissionError:  # it exists, as another user's process
         pass
     return True
-
-
-BEST_WEIGHTS = Path("checkpoints") / "best.safetensors"
-LEARNER_CHECKPOINT = Path("checkpoints") / "learner.pt"
-
-
-def load_policy_weights(run_dir: str | Path, which: str) -> tuple[int, dict[str, np.ndarray]]:
-    """(version, tensors) of a run's policy: the best validated ("best") or the learner's latest."""
-    run_dir = Path(run_dir)
-    if which == "best":
-        path = run_dir / BEST_WEIGHTS
-        try:
-            with safe_open(path, framework="numpy") as weights:
-                return int(weights.metadata()["version"]), {name: weights.get_tensor(name) for name in weights.keys()}
-        except FileNotFoundError:
-            raise UserError(f"no best weights at {path}: has the run validated a version yet?") from None
-        except Exception as error:  # safetensors raises its own types for a damaged file
-            raise UserError(f"corrupt weights file {path}: {error}") from None
-    state = load_checkpoint_state(run_dir / LEARNER_CHECKPOINT, torch.device("cpu"))
-    return int(state["version"]), {name: tensor.numpy() for name, tensor in state["policy"].items()}

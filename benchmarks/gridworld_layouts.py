@@ -17,7 +17,6 @@ from pathlib import Path
 
 import torch
 
-from actgen.config import load_saved_config
 from actgen.embedding.table import EmbeddingTable
 from actgen.envs.action_sets import UniformSets
 from actgen.envs.gridworld import dynamics
@@ -25,7 +24,7 @@ from actgen.envs.gridworld.env import GridworldVector
 from actgen.envs.gridworld.suite import SUITE
 from actgen.policy.agent import Agent
 from actgen.policy.build import make_policy, policy_embeddings
-from actgen.runs import CONFIG_FILE, load_policy_weights
+from actgen.runs import RunDir
 
 OUTCOMES = ("success", "lava", "truncated")
 WALL_OPENINGS = (1, dynamics.SIZE - 2)
@@ -41,9 +40,10 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
 
-    config = load_saved_config(args.run / CONFIG_FILE)
-    table = EmbeddingTable.load(args.run / "embeddings.npz")
-    version, tensors = load_policy_weights(args.run, args.weights)
+    run_dir = RunDir(args.run)
+    config = run_dir.read_config()
+    table = EmbeddingTable.load(run_dir.embeddings)
+    version, tensors = run_dir.load_policy_weights(args.weights)
     sampler = UniformSets(table.splits.ids(args.split), config.sampling.eval_set_size)
     env = SUITE.make_vector_env(config, args.envs, sampler)
     agent = Agent(make_policy(config, env, table.dim), policy_embeddings(config, table), torch.device("cpu"), args.seed,

@@ -32,7 +32,7 @@ from actgen.policy.build import make_policy, policy_embeddings
 from actgen.policy.evaluate import SplitEvaluator
 from actgen.ppo.learner import PPOLearner
 from actgen.ppo.rollout import RolloutCollector
-from actgen.runs import LEARNER_CHECKPOINT, prepare_run_dir
+from actgen.runs import RunDir
 
 RECENT_EPISODES = 2000
 """Training episodes the printed training success is the mean of."""
@@ -46,7 +46,7 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     run = load_config("gridworld", "local", args.set, seed=args.seed)
-    prepare_run_dir(args.run, run)
+    run_dir = RunDir(args.run).prepare(run)
     table = build_embeddings(run, args.run, progress=False)
     embeddings = policy_embeddings(run, table)
     collectors, agents = [], []
@@ -72,7 +72,7 @@ def main() -> None:
             print(f"version {report.version:5d}  {report.env_steps:>10,} steps  {report.env_steps / (time.perf_counter() - started):6,.0f} steps/s  "
                   f"train {np.mean(scores[-RECENT_EPISODES:]):.3f}  val {validation.score:.3f}  entropy {stats['entropy']:.2f}  "
                   f"kl {stats['approx_kl']:.4f}  clipped {stats['clip_fraction']:.3f}", flush=True)
-    learner.save_checkpoint(args.run / LEARNER_CHECKPOINT)
+    learner.save_checkpoint(run_dir.learner_checkpoint)
     for split in ("train", "val", "test"):
         result = evaluator(learner.weights(), split, run.evaluator.final_episodes)
         print(f"{split:5s} {result.score:.3f} ± {result.ci95:.3f} over {result.episodes} episodes")

@@ -25,8 +25,7 @@ from pathlib import Path
 
 from actgen.config import load_config
 from actgen.record.reader import message_count, read_messages, recording_files
-from actgen.record.writer import RECORD_DIR
-from actgen.runs import prepare_run_dir
+from actgen.runs import RunDir
 from services.launch.launcher import Launcher
 
 BENCHMARK_OVERRIDES = [
@@ -41,8 +40,7 @@ BENCHMARK_OVERRIDES = [
 def one_run(root: Path, steps: int, record: bool, view: bool, index: int) -> dict:
     """Run once in a fresh directory; the learner's last metrics, wall time and what was recorded."""
     run = load_config("gridworld", "local", [*BENCHMARK_OVERRIDES, f"ppo.total_env_steps={steps}", f"ppo.lr_env_steps={steps}"])
-    run_dir = root / f"run-{index}-{'on' if record else 'off'}"
-    prepare_run_dir(run_dir, run)
+    run_dir = RunDir(root / f"run-{index}-{'on' if record else 'off'}").prepare(run)
     load = os.getloadavg()[0]
     started = time.perf_counter()
     launcher = Launcher(run, run_dir, quiet=True, record=record, view=view)
@@ -50,13 +48,13 @@ def one_run(root: Path, steps: int, record: bool, view: bool, index: int) -> dic
     figures = {"record": record, "load": load, "wall_s": time.perf_counter() - started, "env_steps": results["env_steps"],
                "steps_per_second": launcher.progress.learner["steps_per_second"]}
     if record:
-        files = recording_files([run_dir / RECORD_DIR])
+        files = recording_files([run_dir.record_dir()])
         figures["mcap_mb"] = sum(path.stat().st_size for path in files) / 1e6
         figures["messages"] = message_count(files)
         figures["recorder_cpu_s"] = last_metric(files, "metrics/recorder/0", "process_cpu_seconds")
         if view:
             figures["viewer_cpu_s"] = last_metric(files, "metrics/viewer/0", "process_cpu_seconds")
-    shutil.rmtree(run_dir)
+    shutil.rmtree(run_dir.path)
     return figures
 
 

@@ -34,7 +34,7 @@ from actgen.bus import schemas
 from actgen.bus.node import POLL_SECONDS, Node
 from actgen.bus.session import open_session
 from actgen.config import BusConfig, load_config
-from actgen.runs import prepare_run_dir, run_id_of
+from actgen.runs import RunDir
 from services.launch.launcher import Launcher
 
 WARMUP_UPDATES = 2
@@ -115,16 +115,16 @@ def own_cpu_seconds() -> float:
 
 
 def run_mode(mode: Mode, updates: int, root: Path) -> Figures:
-    run_dir = root / mode.label.replace(",", "").replace(" ", "-")
+    run_dir = RunDir(root / mode.label.replace(",", "").replace(" ", "-"))
     local = load_config("gridworld", "local")
     rollout = local.ppo.rollout_steps * local.actor.envs_per_actor
     run = load_config("gridworld", "local", [*BENCHMARK_SETTINGS, f"ppo.total_env_steps={rollout * mode.actors * (updates + WARMUP_UPDATES)}"])
     run.actor.actors = mode.actors
     run.learner.sync = mode.sync
-    prepare_run_dir(run_dir, run)
+    run_dir.prepare(run)
     launcher = Launcher(run, run_dir, in_process=mode.in_process, quiet=True, record=False, view=False)
-    recording = run_dir / "observed.jsonl"
-    observer = subprocess.Popen([sys.executable, __file__, "--observe", launcher.endpoint, run_id_of(run_dir), str(recording)])
+    recording = run_dir.path / "observed.jsonl"
+    observer = subprocess.Popen([sys.executable, __file__, "--observe", launcher.endpoint, run_dir.run_id, str(recording)])
     busy_before, own_before, started = machine_cpu_seconds()[0], own_cpu_seconds(), time.perf_counter()
     try:
         launcher.start()

@@ -17,10 +17,10 @@ from actgen.bus import schemas
 from actgen.bus.codec import Context
 from actgen.bus.node import Node
 from actgen.bus.session import open_session
-from actgen.config import RunConfig, load_saved_config
+from actgen.config import RunConfig
 from actgen.embedding.table import EmbeddingTable
 from actgen.errors import UserError
-from actgen.runs import CONFIG_FILE, run_id_of
+from actgen.runs import RunDir
 
 
 USER_ERROR_STATUS = 2
@@ -32,7 +32,7 @@ class Service(Protocol):
         """The service's loop; returns when it is done or `node.stop_requested`."""
 
 
-ServiceFactory = Callable[[Node, RunConfig, Path, str], Service]
+ServiceFactory = Callable[[Node, RunConfig, RunDir, str], Service]
 
 
 def service_main(name: str, make: ServiceFactory, threads: Callable[[RunConfig], int], argv: list[str] | None = None) -> int:
@@ -45,19 +45,20 @@ def service_main(name: str, make: ServiceFactory, threads: Callable[[RunConfig],
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format=f"%(asctime)s {name}/{args.instance} %(levelname)s %(message)s")
     try:
-        run = load_saved_config(args.run / CONFIG_FILE)
+        run_dir = RunDir(args.run)
+        run = run_dir.read_config()
         if args.connect:
             run.bus.connect = args.connect
         if args.bus_config:
             run.bus.config_file = args.bus_config
         torch.set_num_threads(threads(run))
         with open_session(run.bus) as session:
-            node = Node(session, run_id_of(args.run), name, args.instance)
+            node = Node(session, run_dir.run_id, name, args.instance)
             node.stop_with("launcher", run.supervision.absence_grace_seconds)
             for signum in (signal.SIGTERM, signal.SIGINT):
                 signal.signal(signum, lambda *_: node.request_stop())
             try:
-                make(node, run, args.run, args.instance).run()
+                make(node, run, run_dir, args.instance).run()
             finally:
                 node.close()
     except UserError as error:

@@ -24,7 +24,7 @@ import zenoh
 from actgen.bus import schemas
 from actgen.bus.codec import Rejected, decode
 from actgen.bus.keys import Keys
-from actgen.runs import run_id_of
+from actgen.runs import RunDir
 
 ROOT = Path(__file__).resolve().parents[1]
 WAIT_SECONDS = 240.0
@@ -49,8 +49,8 @@ class RunUnderTest:
     `finish` goes through deploy/control.sh, as a user's would."""
 
     def __init__(self, run_dir: Path, overrides: tuple[str, ...], preset: str = "smoke"):
-        self.run_dir = run_dir
-        self.keys = Keys(run_id_of(run_dir))
+        self.run_dir = RunDir(run_dir)
+        self.keys = Keys(self.run_dir.run_id)
         self.output_file = run_dir.parent / f"{run_dir.name}.launcher.out"
         command = [sys.executable, "-m", "services.launch", "--preset", preset, "--run", str(run_dir), "--quiet"]
         command += [part for override in overrides for part in ("--set", override)]

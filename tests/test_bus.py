@@ -20,7 +20,7 @@ from actgen.bus.node import Node
 from actgen.bus.session import effective_settings, open_session, zenoh_config
 from actgen.config import BusConfig
 from actgen.errors import UserError
-from actgen.runs import run_id_of
+from actgen.runs import RunDir
 import rl_helpers
 from rl_helpers import ground_truth_table, policy_for, policy_tensors, smoke_config
 from services.common import LearnerWeights, fetch_embeddings
@@ -223,4 +223,4 @@ def test_keys_live_under_the_run_and_refuse_wildcards():
 
 @pytest.mark.parametrize("directory", ["runs/gridworld smoke", "runs/expérience-1", "runs/实验", "runs/a*b"])
 def test_every_run_directory_gives_a_valid_run_id(directory):
-    assert Keys(run_id_of(directory)).run_id
+    assert Keys(RunDir(directory).run_id).run_id

@@ -51,7 +51,7 @@ def complete(run: RunUnderTest) -> dict:
     """Wait for the run to end by itself; its results.json."""
     status = run.wait_for(lambda: run.launcher.poll() is not None and (run.launcher.returncode,), "the run's end", RUN_SECONDS)[0]
     assert status == 0, run.output()[-3000:]
-    return json.loads((run.run_dir / "results.json").read_text())
+    return run.run_dir.read_results()
 
 
 def training_seconds(run: RunUnderTest) -> float:
@@ -69,7 +69,7 @@ def chaos(run: RunUnderTest, rng: np.random.Generator) -> dict:
     while run.launcher.poll() is None:
         run.collect()
         learner = run.latest("learner")
-        total = total or json.loads((run.run_dir / "config.json").read_text())["ppo"]["total_env_steps"]
+        total = total or run.run_dir.read_config().ppo.total_env_steps
         if not kills["learner"] and learner.get("env_steps", 0) >= total / 2:
             rejected_by_start.append(run.rejected("learner"))
             os.kill(run.pid("learner"), signal.SIGKILL)

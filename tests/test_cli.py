@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from actgen.probes.store import ActionDataset
+from actgen.runs import RunDir
 
 SMALL = ["--set", "gridworld.dataset.trajectories_per_action=16"]
 USER_ERROR_EXIT = 2
@@ -28,21 +29,21 @@ def assert_one_line_error(result: subprocess.CompletedProcess, *fragments: str) 
 
 
 def test_datasets_command_writes_the_config_and_a_complete_dataset(tmp_path):
-    run = tmp_path / "run"
+    run = RunDir(tmp_path / "run")
     result = actgen("datasets", "--env", "gridworld", "--preset", "smoke", "--run", str(run), "--seed", "4", *SMALL, cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert "datasets ready" in result.stdout
     assert "chunk" in result.stderr  # the progress bar
-    saved = json.loads((run / "config.json").read_text())
+    saved = json.loads(run.config.read_text())
     assert (saved["env"], saved["preset"], saved["seed"]) == ("gridworld", "smoke", 4)
     assert saved["gridworld"]["dataset"]["trajectories_per_action"] == 16
-    dataset = ActionDataset(run / "datasets" / "gridworld")
+    dataset = ActionDataset(run.datasets("gridworld"))
     assert dataset.manifest.seed == 4 and dataset.samples(0).shape == (16, 6, 2)
     # a second run finds everything done and changes nothing
-    before = {path.name: path.read_bytes() for path in (run / "datasets" / "gridworld").iterdir()}
+    before = {path.name: path.read_bytes() for path in run.datasets("gridworld").iterdir()}
     again = actgen("datasets", "--env", "gridworld", "--preset", "smoke", "--run", str(run), "--seed", "4", "--quiet", *SMALL, cwd=tmp_path)
     assert again.returncode == 0 and again.stderr == ""
-    assert {path.name: path.read_bytes() for path in (run / "datasets" / "gridworld").iterdir()} == before
+    assert {path.name: path.read_bytes() for path in run.datasets("gridworld").iterdir()} == before
 
 
 @pytest.mark.parametrize(
@@ -74,20 +75,20 @@ def control(command: str, run: Path) -> subprocess.CompletedProcess:
 def test_control_without_a_running_launcher_is_one_line(tmp_path):
     assert_one_line_error(control("finish", tmp_path), "no launcher is running", str(tmp_path))
     gone = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True).stdout.strip()
-    (tmp_path / "launcher.json").write_text(json.dumps({"endpoint": "tcp/127.0.0.1:9", "run_id": "r", "pid": int(gone)}))
+    RunDir(tmp_path).launcher.write_text(json.dumps({"endpoint": "tcp/127.0.0.1:9", "run_id": "r", "pid": int(gone)}))
     assert_one_line_error(control("stop", tmp_path), "no launcher is running", f"process {gone}", "killed")
 
 
 def test_corrupt_dataset_file(tmp_path):
-    run = tmp_path / "run"
+    run = RunDir(tmp_path / "run")
     command = ["datasets", "--env", "gridworld", "--preset", "smoke", "--run", str(run), "--quiet", *SMALL]
     assert actgen(*command, cwd=tmp_path).returncode == 0
-    chunk = run / "datasets" / "gridworld" / "chunk-00004.npy"
+    chunk = run.datasets("gridworld") / "chunk-00004.npy"
     chunk.write_bytes(chunk.read_bytes()[:100])
     assert_one_line_error(actgen(*command, cwd=tmp_path), "corrupt dataset file", str(chunk))
     chunk.unlink()
     assert actgen(*command, cwd=tmp_path).returncode == 0
-    assert ActionDataset(run / "datasets" / "gridworld").samples(4 * 64).shape == (16, 6, 2)
+    assert ActionDataset(run.datasets("gridworld")).samples(4 * 64).shape == (16, 6, 2)
 
 
 def test_changed_settings_on_an_existing_run_are_refused(tmp_path):

@@ -6,7 +6,6 @@ and exit statuses are checked on small processes of their own."""
 
 from __future__ import annotations
 
-import json
 import os
 import re
 import signal
@@ -21,8 +20,6 @@ from bus_run import ROOT, WAIT_SECONDS
 from actgen.bus.node import Node
 from actgen.bus.session import open_session
 from actgen.config import BusConfig, SupervisionConfig
-from actgen.embedding.pipeline import EMBEDDINGS_FILE
-from actgen.runs import LEARNER_CHECKPOINT
 from services.launch.supervise import RunFailed, ServiceProcess, Supervisor
 
 ROLLOUT_ENV_STEPS = 64 * 4
@@ -59,14 +56,14 @@ def test_actor_killed_mid_rollout_the_learner_goes_on_and_the_actor_rejoins(shar
 
 def test_embedder_restarted_serves_the_same_embeddings(shared_run):
     run = shared_run
-    saved = (run.run_dir / EMBEDDINGS_FILE).read_bytes()
-    log = run.run_dir / "logs" / "embedder.log"
+    saved = run.run_dir.embeddings.read_bytes()
+    log = run.run_dir.log("embedder")
     served = served_models(log)
     rejected_before = run.rejected("learner")
     os.kill(run.pid("embedder"), signal.SIGKILL)
     run.wait_for(lambda: "embedder restarted" in run.output(), "the embedder's restart")
     run.wait_for(lambda: len(served_models(log)) > len(served), "the restarted embedder's embeddings")
-    assert (run.run_dir / EMBEDDINGS_FILE).read_bytes() == saved
+    assert run.run_dir.embeddings.read_bytes() == saved
     assert len(set(served_models(log))) == 1
     version = run.learner_version()
     run.wait_for(lambda: run.learner_version() > version + 2, "updates after the embedder's restart")
@@ -87,13 +84,13 @@ def test_hung_actor_is_noticed_within_the_lease_and_never_waited_for(shared_run)
 
 def test_learner_killed_resumes_from_its_checkpoint_and_the_actors_follow(shared_run):
     run = shared_run
-    assert (run.run_dir / LEARNER_CHECKPOINT).exists()
+    assert run.run_dir.learner_checkpoint.exists()
     version_at_kill = run.learner_version()
     os.kill(run.pid("learner"), signal.SIGKILL)
     run.wait_for(lambda: "learner restarted" in run.output(), "the learner's restart")
     learner_seen = run.seen("learner")
     actors_seen = {actor: run.seen("actor", actor) for actor in ("actor-0", "actor-1")}
-    log = run.run_dir / "logs" / "learner.log"
+    log = run.run_dir.log("learner")
     resumed = run.wait_for(lambda: re.search(r"resumed from .* at version (\d+), (\d+) env steps", log.read_text()), "the resume line")
     version, env_steps = int(resumed.group(1)), int(resumed.group(2))
     assert version >= version_at_kill >= 1  # checkpointed at every version, before its weights went out
@@ -108,8 +105,8 @@ def test_learner_killed_resumes_from_its_checkpoint_and_the_actors_follow(shared
 def test_run_completes_with_whole_rollouts_and_says_what_it_restarted(shared_run):
     run = shared_run
     assert run.finish() == 0  # deploy/control.sh finish, found the launcher from its address file
-    assert not (run.run_dir / "launcher.json").exists()  # removed once the launcher ended
-    results = json.loads((run.run_dir / "results.json").read_text())
+    assert not run.run_dir.launcher.exists()  # removed once the launcher ended
+    results = run.run_dir.read_results()
     assert results["env_steps"] > 0 and results["env_steps"] % ROLLOUT_ENV_STEPS == 0
     summary = run.output().split("restarts during the run:")[-1].splitlines()[0]
     restarts = {name: int(times) for name, times in re.findall(r"([\w-]+) (\d+)", summary)}

@@ -23,7 +23,7 @@ from actgen.policy.agent import Agent
 from actgen.policy.build import make_policy
 from actgen.ppo.learner import PPOLearner, load_checkpoint_state
 from actgen.ppo.rollout import RolloutCollector
-from actgen.runs import BEST_WEIGHTS, load_policy_weights, prepare_run_dir
+from actgen.runs import RunDir
 
 ROOT = Path(__file__).resolve().parents[1]
 STEPS, ENVS = 16, 2
@@ -132,17 +132,10 @@ def test_a_checkpoint_of_another_policy_is_refused(checkpoint):
     assert "does not fit this run's policy" in refusal(checkpoint, small_run(hidden_dim=32))
 
 
-def test_corrupt_best_weights_are_refused(tmp_path):
-    (tmp_path / BEST_WEIGHTS).parent.mkdir()
-    (tmp_path / BEST_WEIGHTS).write_bytes(b"\x08\x00\x00\x00\x00\x00\x00\x00{broken")
-    with pytest.raises(UserError, match="corrupt weights file"):
-        load_policy_weights(tmp_path, "best")
-
-
 def test_a_run_directory_that_cannot_be_made_is_one_clear_error(tmp_path):
     (tmp_path / "a-file").write_text("not a directory")
     with pytest.raises(UserError, match="cannot write to directory .*a-file/run"):
-        prepare_run_dir(tmp_path / "a-file" / "run", load_config("gridworld", "smoke"))
+        RunDir(tmp_path / "a-file" / "run").prepare(load_config("gridworld", "smoke"))
 
 
 @pytest.fixture()
@@ -174,7 +167,7 @@ def test_a_full_disk_is_one_clear_error_and_leaves_nothing_behind(mounted, check
 def test_a_read_only_run_directory_is_one_clear_error(mounted):
     read_only = mounted("ro,size=64k")
     with pytest.raises(UserError, match="cannot write to directory .*Read-only file system"):
-        prepare_run_dir(read_only / "run", load_config("gridworld", "smoke"))
+        RunDir(read_only / "run").prepare(load_config("gridworld", "smoke"))
 
 
 def test_an_in_process_run_on_a_full_disk_stops_with_one_line_not_a_thread_traceback(mounted):

@@ -13,6 +13,7 @@ from actgen.policy.utility import log_prob_and_entropy
 from actgen.ppo.learner import PPOLearner, load_checkpoint_state
 from actgen.ppo.rollout import Rollout
 from actgen.ppo.update import linear_lr
+from actgen.runs import RunDir
 from rl_helpers import Actor, ground_truth_table, policy_for, policy_tensors, smoke_config
 
 CPU = torch.device("cpu")
@@ -177,7 +178,7 @@ def test_a_checkpoint_restores_the_learner_and_the_next_update_is_the_same(run, 
         first.update()
         follow(actor, first)
     assert not first.offer(actor.collect(version=0)[0])
-    path = tmp_path / "checkpoints" / "learner.pt"
+    path = RunDir(tmp_path).learner_checkpoint
     first.save_checkpoint(path)
 
     second = new_learner(run.model_copy(update={"seed": run.seed + 1}), table)

@@ -23,6 +23,7 @@ from actgen.record.jsonform import from_json, json_schema, to_json
 from actgen.record.output import start_viewer
 from actgen.record.view import Projection, RunView
 from actgen.record.writer import RunRecorder
+from actgen.runs import RunDir
 
 RUN = "unit"
 ACTIONS = 8
@@ -90,7 +91,7 @@ def test_json_schema_and_reader_both_refuse_what_the_codec_refuses():
 
 def new_recorder(tmp_path, *overrides: str) -> tuple[RunRecorder, object]:
     run = load_config("gridworld", "smoke", list(overrides))
-    return RunRecorder(tmp_path / "record", RUN, run.to_json(), run.record), run
+    return RunRecorder(RunDir(tmp_path).record_dir(), RUN, run.to_json(), run.record), run
 
 
 def test_rotated_files_each_stand_alone_and_together_hold_every_message_once(tmp_path):
@@ -99,7 +100,7 @@ def test_rotated_files_each_stand_alone_and_together_hold_every_message_once(tmp
     for step in range(400):
         recorder.record("metrics/learner/0", encode(schemas.METRICS, metrics_body(step)), 1_000 + step)
     recorder.close()
-    files = reader.recording_files([tmp_path / "record"])
+    files = reader.recording_files([RunDir(tmp_path).record_dir()])
     assert len(files) >= 3 and files == recorder.finished
     for path in files:
         with open(path, "rb") as stream:
@@ -161,7 +162,7 @@ def test_projection_of_points_on_a_line_is_the_distance_along_it():
 def test_the_view_keeps_at_most_frames_per_second_of_each_actor(tmp_path, monkeypatch):
     monkeypatch.delenv("RERUN", raising=False)  # scripts/test.sh turns rerun off; this test needs it on
     stream = rr.RecordingStream("actgen-test")
-    stream.save(tmp_path / "view.rrd")
+    stream.save(RunDir(tmp_path).view)
     view = RunView(stream, frames_per_second=4.0)
     frame = {"actor": "actor-0", "version": 0, "env_index": 0, "image": np.zeros((9, 9, 3), np.uint8),
              "action_set": np.arange(5), "choice": 2, "params": np.zeros(0, np.float32)}

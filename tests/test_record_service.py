@@ -24,7 +24,7 @@ from actgen.config import BusConfig, load_config
 from actgen.errors import UserError
 from actgen.record import reader
 from actgen.record.jsonform import to_json
-from actgen.runs import prepare_run_dir, run_id_of
+from actgen.runs import RunDir
 from services.launch.launcher import free_loopback_port
 
 EPISODES = 1500
@@ -51,10 +51,9 @@ class RecorderUnderTest:
     """A recorder process of a fresh run, on a router of the test's own."""
 
     def __init__(self, tmp_path: Path, port: int):
-        self.run_dir = tmp_path / "run"
         config = load_config("gridworld", "smoke", [f"record.chunk_kb={CHUNK_KB}", "record.flush_seconds=3600"])
-        prepare_run_dir(self.run_dir, config)
-        self.keys = Keys(run_id_of(self.run_dir))
+        self.run_dir = RunDir(tmp_path / "run").prepare(config)
+        self.keys = Keys(self.run_dir.run_id)
         self.endpoint = f"tcp/127.0.0.1:{port}"
         self.process: subprocess.Popen | None = None
 
@@ -119,15 +118,15 @@ def test_sigterm_finishes_the_file_with_every_message(bus):
     errors = recorder.process.stderr.read().decode()
     assert recorder.process.returncode == 0, errors
     assert "left unfinished" not in errors  # its own open file is not an earlier recorder's
-    files = list((recorder.run_dir / "record").iterdir())
+    files = list(recorder.run_dir.record_dir().iterdir())
     assert [path.name for path in files] == [f"{recorder.keys.run_id}.0000.mcap"]
     assert recorded_episodes(files[0]) == sent
 
 
 def test_sigkill_loses_at_most_the_open_chunk_and_salvage_recovers_the_rest(bus, capsys):
     recorder, sent = record_then_stop(bus, signal.SIGKILL)
-    partial = recorder.run_dir / "record" / f"{recorder.keys.run_id}.0000.mcap.partial"
-    assert sorted((recorder.run_dir / "record").iterdir()) == [partial]
+    partial = recorder.run_dir.record_dir() / f"{recorder.keys.run_id}.0000.mcap.partial"
+    assert sorted(recorder.run_dir.record_dir().iterdir()) == [partial]
     with open(partial, "rb") as stream, pytest.raises(McapError):  # an unfinished file has no index to read
         list(make_reader(stream).iter_messages())
     with pytest.raises(UserError, match="actgen salvage"):

@@ -19,10 +19,9 @@ from mcap.reader import make_reader
 from rerun.chunk import RrdReader
 
 from actgen.cli import main as actgen
-from actgen.config import load_saved_config
 from actgen.record import reader
 from actgen.record.replay import recorded_policy
-from actgen.runs import load_policy_weights
+from actgen.runs import RunDir
 
 ACTORS = ("actor-0", "actor-1")
 # One rollout per actor and version: an update takes two rollouts, so each version waits for both
@@ -43,8 +42,8 @@ def run(*command: str, timeout: float = 240) -> subprocess.CompletedProcess:
 
 
 @pytest.fixture(scope="module")
-def smoke_run(tmp_path_factory) -> Path:
-    run_dir = tmp_path_factory.mktemp("recorded") / "smoke"
+def smoke_run(tmp_path_factory) -> RunDir:
+    run_dir = RunDir(tmp_path_factory.mktemp("recorded") / "smoke")
     result = run(sys.executable, "-m", "services.launch", "--run", str(run_dir), *SMOKE)
     assert result.returncode == 0, result.stdout + result.stderr
     return run_dir
@@ -52,7 +51,7 @@ def smoke_run(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def messages(smoke_run) -> list[reader.RecordedMessage]:
-    return list(reader.read_messages(reader.recording_files([smoke_run / "record"])))
+    return list(reader.read_messages(reader.recording_files([smoke_run.record_dir()])))
 
 
 def expected_topics() -> set[str]:
@@ -66,7 +65,7 @@ def expected_topics() -> set[str]:
 
 
 def test_the_recording_holds_every_topic_of_the_run_and_passes_rerun_mcap_check(smoke_run, messages):
-    files = sorted((smoke_run / "record").iterdir())
+    files = sorted(smoke_run.record_dir().iterdir())
     assert [path.suffix for path in files] == [".mcap"]  # finished: no .partial left
     with open(files[0], "rb") as stream:
         summary = make_reader(stream).get_summary()
@@ -76,11 +75,11 @@ def test_the_recording_holds_every_topic_of_the_run_and_passes_rerun_mcap_check(
     check = run(RERUN, "mcap", "check", str(files[0]), timeout=60)
     assert check.returncode == 0, check.stdout + check.stderr
     assert sum(line.startswith("ok ") for line in check.stdout.splitlines()) == len(topics)
-    assert reader.read_config(files[0]) == load_saved_config(smoke_run / "config.json")
+    assert reader.read_config(files[0]) == smoke_run.read_config()
 
 
 def test_the_recording_holds_the_whole_run(smoke_run, messages):
-    results = json.loads((smoke_run / "results.json").read_text())
+    results = smoke_run.read_results()
     bodies = defaultdict(list)
     for message in messages:
         bodies[message.topic].append(message.body())
@@ -103,7 +102,7 @@ def test_the_recording_holds_the_whole_run(smoke_run, messages):
 
 
 def test_json_channels_fit_their_registered_json_schema(smoke_run, messages):
-    with open(next((smoke_run / "record").iterdir()), "rb") as stream:
+    with open(next(smoke_run.record_dir().iterdir()), "rb") as stream:
         summary = make_reader(stream).get_summary()
     schema_of = {channel.topic: json.loads(summary.schemas[channel.schema_id].data) for channel in summary.channels.values()}
     validators = {topic: jsonschema.Draft202012Validator(schema) for topic, schema in schema_of.items()}
@@ -124,9 +123,9 @@ def rrd_entity_paths(path: Path) -> set[str]:
 def test_replay_gives_a_verified_rrd_with_the_views_of_the_live_viewer(smoke_run, tmp_path, monkeypatch, capsys):
     monkeypatch.delenv("RERUN", raising=False)  # scripts/test.sh turns rerun off
     rrd = tmp_path / "replay.rrd"
-    assert actgen(["replay", str(smoke_run / "record"), "--rrd", str(rrd), "--quiet"]) == 0
+    assert actgen(["replay", str(smoke_run.record_dir()), "--rrd", str(rrd), "--quiet"]) == 0
     assert f"into {rrd}" in capsys.readouterr().out
-    for path in (rrd, smoke_run / "view.rrd"):
+    for path in (rrd, smoke_run.view):
         verified = run(RERUN, "rrd", "verify", str(path), timeout=60)
         assert verified.returncode == 0, verified.stdout + verified.stderr
     paths = rrd_entity_paths(rrd)
@@ -136,17 +135,17 @@ def test_replay_gives_a_verified_rrd_with_the_views_of_the_live_viewer(smoke_run
     embedding = {"/embedding/by_split", "/embedding/by_cluster", "/embedding/info"} | {f"/embedding/choices/{actor}" for actor in ACTORS}
     evaluation = {f"/eval/{split}/score" for split in ("train", "val", "test")} | {"/eval/final", "/eval/summary"}
     assert curves | frames | embedding | evaluation <= paths
-    assert paths == rrd_entity_paths(smoke_run / "view.rrd")  # live and replay: one code path
+    assert paths == rrd_entity_paths(smoke_run.view)  # live and replay: one code path
 
 
 def test_recorded_weights_are_the_checkpointed_ones_and_evaluate_from_the_recording(smoke_run, capsys):
-    files = reader.recording_files([smoke_run / "record"])
-    best_version, best = load_policy_weights(smoke_run, "best")
+    files = reader.recording_files([smoke_run.record_dir()])
+    best_version, best = smoke_run.load_policy_weights("best")
     policy = recorded_policy(files, best_version)
     assert policy.tensors.keys() == best.keys()
     for name, tensor in best.items():
         np.testing.assert_array_equal(policy.tensors[name], tensor)
-    assert policy.table.model_id == json.loads((smoke_run / "embedding_quality.json").read_text())["model_id"]
+    assert policy.table.model_id == json.loads(smoke_run.embedding_quality.read_text())["model_id"]
     assert actgen(["eval", "--from-mcap", str(files[0]), "--version", str(best_version), "--split", "test", "--episodes", "16"]) == 0
     printed = capsys.readouterr().out
     assert f"test (recorded weights, version {best_version}): " in printed and "over 16 episodes" in printed

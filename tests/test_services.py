@@ -8,7 +8,6 @@ embedder with the same settings), so that only the first pays for training the H
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import re
@@ -33,7 +32,7 @@ from actgen.bus.session import open_session
 from actgen.config import BusConfig, RunConfig, load_config
 from actgen.embedding.table import EmbeddingTable
 from actgen.ppo.learner import load_checkpoint_state
-from actgen.runs import LEARNER_CHECKPOINT, run_id_of
+from actgen.runs import RunDir
 from rl_helpers import Actor, eventually
 from services.launch.launcher import STOPPED
 
@@ -43,7 +42,6 @@ RUN_TIMEOUT_SECONDS = 900
 2 cores, several when other work shares them)."""
 PATIENCE_SECONDS = 120.0
 """How long a test waits for something a live run should do (a deadline, not a timing check)."""
-EMBEDDER_OUTPUTS = ("datasets", "embedder", "embeddings.npz", "splits.npz", "embedding_quality.json")
 SPEC_KEYS = {"env", "method", "seed", "config", "metric", "env_steps", "wall_s", "best_version", "score", "ci95", "episodes"}
 SPLITS = {"train", "val", "test"}
 UNOBSERVED = ("--no-record", "--no-view")
@@ -76,24 +74,29 @@ def launch(run_dir: Path, *args: str) -> tuple[dict, float]:
     wall = time.perf_counter() - started
     assert code == 0, f"the run failed:\n{output}\n{logs_of(run_dir)}"
     assert "test" in output and "±95%" in output, output
-    return json.loads((run_dir / "results.json").read_text()), wall
+    return RunDir(run_dir).read_results(), wall
 
 
 def logs_of(run_dir: Path) -> str:
-    return "\n".join(f"--- {log.name}\n{log.read_text()[-3000:]}" for log in sorted((run_dir / "logs").glob("*.log")))
+    return "\n".join(f"--- {log.name}\n{log.read_text()[-3000:]}" for log in sorted(RunDir(run_dir).logs_dir.glob("*.log")))
+
+
+def embedder_outputs(run_dir: Path) -> tuple[Path, ...]:
+    run = RunDir(run_dir)
+    return run.datasets_dir, run.embedder_dir, run.embeddings, run.splits, run.embedding_quality
 
 
 def reuse_embeddings(source: Path, target: Path) -> None:
     target.mkdir(parents=True, exist_ok=True)
-    for name in EMBEDDER_OUTPUTS:
-        if (source / name).is_dir():
-            shutil.copytree(source / name, target / name)
+    for original, copy in zip(embedder_outputs(source), embedder_outputs(target)):
+        if original.is_dir():
+            shutil.copytree(original, copy)
         else:
-            shutil.copy2(source / name, target / name)
+            shutil.copy2(original, copy)
 
 
 def final_policy(run_dir: Path) -> dict[str, torch.Tensor]:
-    return load_checkpoint_state(run_dir / LEARNER_CHECKPOINT, torch.device("cpu"))["policy"]
+    return load_checkpoint_state(RunDir(run_dir).learner_checkpoint, torch.device("cpu"))["policy"]
 
 
 @pytest.fixture(scope="module")
@@ -122,7 +125,7 @@ def test_smoke_run_really_ran_its_episodes_and_steps(smoke):
     config = load_config("gridworld", "smoke")
     assert results["episodes"] == {split: config.evaluator.final_episodes for split in SPLITS}
     # the learner's own count, in its final checkpoint, in whole rollouts of every actor's envs
-    checkpoint = load_checkpoint_state(run_dir / LEARNER_CHECKPOINT, torch.device("cpu"))
+    checkpoint = load_checkpoint_state(RunDir(run_dir).learner_checkpoint, torch.device("cpu"))
     assert results["env_steps"] == checkpoint["env_steps"] >= config.ppo.total_env_steps
     assert results["env_steps"] % (config.ppo.rollout_steps * config.actor.envs_per_actor) == 0
     # at least one update, and at most one per rollout (a distributed batch takes every rollout waiting)
@@ -137,8 +140,8 @@ def test_smoke_run_really_ran_its_episodes_and_steps(smoke):
 def test_smoke_run_leaves_no_process_behind_and_logs_every_service(smoke):
     run_dir = smoke["dir"]
     assert processes_mentioning(str(run_dir)) == []
-    assert {log.stem for log in (run_dir / "logs").glob("*.log")} == {"recorder", "viewer", "embedder", "learner", "actor-0", "actor-1", "evaluator"}
-    assert (run_dir / "checkpoints" / "best.safetensors").exists()
+    assert {log.stem for log in RunDir(run_dir).logs_dir.glob("*.log")} == {"recorder", "viewer", "embedder", "learner", "actor-0", "actor-1", "evaluator"}
+    assert RunDir(run_dir).best_weights.exists()
 
 
 class LiveRun:
@@ -159,7 +162,7 @@ class LiveRun:
         try:
             self.endpoint = wait_until(self._endpoint, "the launcher's router")
             with open_session(BusConfig(connect=[self.endpoint])) as session:
-                node = Node(session, run_id_of(self.run_dir), "test", "0")
+                node = Node(session, RunDir(self.run_dir).run_id, "test", "0")
                 self.learner_metrics = node.inbox(node.keys.metrics("learner", "0"), schemas.METRICS, capacity=4096)
                 self.actor_metrics = node.inbox(node.keys.metrics("actor", "*"), schemas.METRICS, capacity=4096)
                 self.evals = node.inbox(node.keys.eval(), schemas.EVAL, capacity=256)
@@ -231,7 +234,7 @@ def sync_run(smoke, tmp_path_factory) -> dict[str, Any]:
         live.poll()
         finals = [body for _, body in live.evals.drain() if body["phase"] == "final"]
     assert code == 0, output + logs_of(run_dir)
-    return {"dir": run_dir, "results": json.loads((run_dir / "results.json").read_text()), "learner": live.learner_seen, "finals": finals}
+    return {"dir": run_dir, "results": RunDir(run_dir).read_results(), "learner": live.learner_seen, "finals": finals}
 
 
 @pytest.fixture(scope="module")
@@ -292,7 +295,7 @@ def live_run(smoke, tmp_path_factory) -> dict[str, Any]:
     with live.watched() as node:
         wait_until(lambda: live.learner_version() > run.learner.max_policy_lag, "training")
         seen["joined_at"] = live.learner_version()
-        late_log = run_dir / "logs" / "actor-late.log"
+        late_log = RunDir(run_dir).log("actor-late")
         with open(late_log, "wb") as log:
             late = subprocess.Popen([sys.executable, "-m", "services.actor", "--run", str(run_dir), "--instance", "actor-late",
                                      "--connect", live.endpoint], stdout=log, stderr=subprocess.STDOUT, cwd=ROOT)
@@ -318,14 +321,14 @@ def live_run(smoke, tmp_path_factory) -> dict[str, Any]:
             seen["late_output"] = late_log.read_text()
         seen["launcher_exit"], seen["launcher_output"] = live.finish()
     seen["processes_left"] = processes_mentioning(str(run_dir))
-    seen["checkpoint"] = load_checkpoint_state(run_dir / LEARNER_CHECKPOINT, torch.device("cpu"))
+    seen["checkpoint"] = load_checkpoint_state(RunDir(run_dir).learner_checkpoint, torch.device("cpu"))
     return seen
 
 
 def streams_used(run_dir: Path) -> set[str]:
     """The actors whose rollouts went into an update, from the learner's checkpoint (its reward
     scaler keeps a running return per actor it has trained on)."""
-    checkpoint = run_dir / LEARNER_CHECKPOINT
+    checkpoint = RunDir(run_dir).learner_checkpoint
     if not checkpoint.exists():
         return set()
     return {stream for stream, _, _ in load_checkpoint_state(checkpoint, torch.device("cpu"))["reward_scaler"]["streams"]}
@@ -335,7 +338,7 @@ def send_bad_rollouts(node: Node, run: RunConfig, run_dir: Path, current: int) -
     """Real rollouts of the run's envs and embeddings that the learner must not train on: one stale
     (version 0), one from the future, one choosing one past its set (grid-world sets have no stop),
     and a payload that is not a message."""
-    table = EmbeddingTable.load(run_dir / "embeddings.npz")
+    table = EmbeddingTable.load(RunDir(run_dir).embeddings)
     actor = Actor(run, table, "intruder")
     rollout, _ = actor.collect(version=0)
     publisher = node.publisher(node.keys.rollouts("intruder"), reliable=True)
@@ -388,7 +391,7 @@ def test_ctrl_c_stops_every_service_and_keeps_the_checkpoint(smoke, tmp_path):
         code, output = live.finish()
     assert code == 130 and "interrupted; every service was stopped" in output, output
     assert processes_mentioning(str(run_dir)) == []
-    assert load_checkpoint_state(run_dir / LEARNER_CHECKPOINT, torch.device("cpu"))["version"] >= 1
+    assert load_checkpoint_state(RunDir(run_dir).learner_checkpoint, torch.device("cpu"))["version"] >= 1
 
 
 @pytest.mark.slow
@@ -401,4 +404,4 @@ def test_sync_and_in_process_runs_built_from_scratch_are_the_same(tmp_path):
     assert sync == in_process
     first, second = final_policy(tmp_path / "sync"), final_policy(tmp_path / "in-process")
     assert all(torch.equal(first[name], second[name]) for name in first)
-    np.testing.assert_array_equal(np.load(tmp_path / "sync" / "embeddings.npz")["vectors"], np.load(tmp_path / "in-process" / "embeddings.npz")["vectors"])
+    np.testing.assert_array_equal(np.load(RunDir(tmp_path / "sync").embeddings)["vectors"], np.load(RunDir(tmp_path / "in-process").embeddings)["vectors"])

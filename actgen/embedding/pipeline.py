@@ -3,7 +3,7 @@
 Builds the datasets if they are missing, trains the chosen embedder on the training actions
 only, embeds every action, clusters the training embeddings, and writes, in the run directory:
 `splits.npz`, `embeddings.npz` (see `actgen.embedding.table`), `embedder/model.safetensors` with
-`embedder/model.json`, and `embedding_quality.json`.
+`embedder/model.json`, and `embedding_quality.json` (their paths: `actgen.runs.RunDir`).
 """
 
 from __future__ import annotations
@@ -30,24 +30,22 @@ from actgen.embedding.vae import TrajectoryVAE
 from actgen.envs.suite import EnvSuite, get_suite
 from actgen.fileio import atomic_write_bytes, atomic_write_json
 from actgen.probes.store import ActionDataset
+from actgen.runs import RunDir
 from actgen.splits import Splits
-
-EMBEDDINGS_FILE = "embeddings.npz"
-QUALITY_FILE = "embedding_quality.json"
-MODEL_DIR = "embedder"
 
 
 def build_embeddings(run: RunConfig, run_dir: str | Path, progress: bool = True) -> EmbeddingTable:
     """The run's embeddings: loaded when a finished embedder with the same settings is there,
     otherwise built (resuming an interrupted training)."""
     run_dir = Path(run_dir)
+    files = RunDir(run_dir)
     suite = get_suite(run.env)
     splits = suite.splits(run)
-    splits.save(run_dir / "splits.npz")
-    existing = _finished_embeddings(run, run_dir)
+    splits.save(files.splits)
+    existing = _finished_embeddings(run, files)
     if existing is not None:
         if progress:
-            print(f"embeddings already built in {run_dir / EMBEDDINGS_FILE} (model {existing.model_id})")
+            print(f"embeddings already built in {files.embeddings} (model {existing.model_id})")
         return existing
 
     started = time.perf_counter()
@@ -57,13 +55,13 @@ def build_embeddings(run: RunConfig, run_dir: str | Path, progress: bool = True)
     else:
         suite.generate_datasets(run, run_dir, progress)
         costs["dataset_seconds"] = round(time.perf_counter() - started, 2)
-        vectors, training = _learn(run, suite, suite.dataset(run, run_dir), splits, run_dir, progress)
+        vectors, training = _learn(run, suite, suite.dataset(run, run_dir), splits, files, progress)
         costs["training"] = asdict(training)
     cluster_started = time.perf_counter()
     clusters = equal_size_clusters(vectors[splits.train], run.embedding.clusters, run.seed)
     costs["cluster_seconds"] = round(time.perf_counter() - cluster_started, 2)
     table = EmbeddingTable.build(vectors, splits, clusters, run.embedding.method)
-    table.save(run_dir / EMBEDDINGS_FILE)
+    table.save(files.embeddings)
 
     quality = suite.embedding_quality(run, table.vectors, splits)
     costs["wall_seconds"] = round(time.perf_counter() - started, 2)
@@ -77,13 +75,13 @@ def build_embeddings(run: RunConfig, run_dir: str | Path, progress: bool = True)
         "cluster_sizes": np.bincount(clusters).tolist(),
         **costs,
     }
-    atomic_write_json(run_dir / QUALITY_FILE, report)
+    atomic_write_json(files.embedding_quality, report)
     if progress:
         print(_summary(report))
     return table
 
 
-def _learn(run: RunConfig, suite: EnvSuite, dataset: ActionDataset, splits: Splits, run_dir: Path, progress: bool) -> tuple[np.ndarray, TrainingReport]:
+def _learn(run: RunConfig, suite: EnvSuite, dataset: ActionDataset, splits: Splits, files: RunDir, progress: bool) -> tuple[np.ndarray, TrainingReport]:
     config = run.embedding
     device = resolve_device(config.device)
     torch.manual_seed(run.seed)
@@ -92,12 +90,12 @@ def _learn(run: RunConfig, suite: EnvSuite, dataset: ActionDataset, splits: Spli
     data = torch.from_numpy(dataset.gather(splits.train)).to(device)
     trainer = EmbedderTrainer(
         model, data, config, hierarchical=config.method == "hvae", seed=run.seed,
-        checkpoint=run_dir / MODEL_DIR / "checkpoint.pt", fingerprint=fingerprint,
+        checkpoint=files.embedder_checkpoint, fingerprint=fingerprint,
     )
     report = trainer.run(progress)
     model = trainer.trained_model().eval()
     vectors = np.stack([model.embed(torch.from_numpy(np.array(dataset.samples(a))).to(device)).cpu().numpy() for a in range(dataset.num_actions)])
-    _save_model(model, run_dir / MODEL_DIR, {"method": config.method, "fingerprint": fingerprint, "embedding": config.model_dump()})
+    _save_model(model, files, {"method": config.method, "fingerprint": fingerprint, "embedding": config.model_dump()})
     return vectors, report
 
 
@@ -114,22 +112,22 @@ def _fingerprint(run: RunConfig, dataset: ActionDataset) -> str:
     return json.dumps({"seed": run.seed, "embedding": settings, "env": run.env_section().model_dump(), "dataset": dataset.manifest.to_json()}, sort_keys=True)
 
 
-def _save_model(model: torch.nn.Module, directory: Path, description: dict[str, Any]) -> None:
+def _save_model(model: torch.nn.Module, files: RunDir, description: dict[str, Any]) -> None:
     tensors = {name: tensor.detach().cpu().contiguous() for name, tensor in model.state_dict().items()}
-    atomic_write_bytes(directory / "model.safetensors", safetensors.torch.save(tensors))
-    atomic_write_json(directory / "model.json", description)
+    atomic_write_bytes(files.embedder_model, safetensors.torch.save(tensors))
+    atomic_write_json(files.embedder_description, description)
 
 
-def _finished_embeddings(run: RunConfig, run_dir: Path) -> EmbeddingTable | None:
-    """The embeddings in `run_dir` if they were made by a learned embedder with these settings."""
-    description = run_dir / MODEL_DIR / "model.json"
-    if run.embedding.method == "ground_truth" or not description.exists() or not (run_dir / EMBEDDINGS_FILE).exists():
+def _finished_embeddings(run: RunConfig, files: RunDir) -> EmbeddingTable | None:
+    """The embeddings in the run directory if they were made by a learned embedder with these settings."""
+    description = files.embedder_description
+    if run.embedding.method == "ground_truth" or not description.exists() or not files.embeddings.exists():
         return None
     suite = get_suite(run.env)
     saved = json.loads(description.read_text())
-    if saved.get("fingerprint") != _fingerprint(run, suite.dataset(run, run_dir)) or saved["embedding"]["epochs"] != run.embedding.epochs:
+    if saved.get("fingerprint") != _fingerprint(run, suite.dataset(run, files.path)) or saved["embedding"]["epochs"] != run.embedding.epochs:
         return None
-    return EmbeddingTable.load(run_dir / EMBEDDINGS_FILE)
+    return EmbeddingTable.load(files.embeddings)
 
 
 def _peak_rss_mib() -> float:

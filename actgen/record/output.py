@@ -25,8 +25,6 @@ from actgen.record.writer import PARTIAL_SUFFIX
 log = logging.getLogger("actgen.record")
 
 APPLICATION_ID = "actgen"
-VIEW_FILE = "view.rrd"
-"""The live viewer's recording, in the run directory."""
 VIEWER_START_SECONDS = 20.0
 """How long a started viewer gets to open its port."""
 

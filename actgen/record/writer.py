@@ -31,8 +31,6 @@ from actgen.fileio import ensure_writable_dir
 from actgen.record.channels import ALIVE, JSON, Channel, channel_of
 from actgen.record.jsonform import json_schema, to_json, wire_schema
 
-RECORD_DIR = "record"
-"""Where in a run directory the recorder writes."""
 PARTIAL_SUFFIX = ".partial"
 PROFILE = "actgen"
 RUN_METADATA = "actgen.run"

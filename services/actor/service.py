@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import time
 import zlib
-from pathlib import Path
 
 import numpy as np
 
@@ -18,6 +17,7 @@ from actgen.envs.vector import EpisodeSummary
 from actgen.policy.agent import Agent
 from actgen.policy.build import make_policy, policy_embeddings
 from actgen.ppo.rollout import RolloutCollector
+from actgen.runs import RunDir
 from services.common import LearnerWeights, fetch_embeddings
 
 
@@ -27,7 +27,7 @@ def actor_seed(run_seed: int, instance: str) -> int:
 
 
 class ActorService:
-    def __init__(self, node: Node, run: RunConfig, run_dir: Path, instance: str):
+    def __init__(self, node: Node, run: RunConfig, run_dir: RunDir, instance: str):
         self.node, self.run_config, self.instance = node, run, instance
 
     def run(self) -> None:

@@ -18,7 +18,7 @@ from actgen.bus.node import POLL_SECONDS, Node
 from actgen.bus.session import open_session
 from actgen.config import BusConfig
 from actgen.errors import UserError
-from actgen.runs import read_launcher_address
+from actgen.runs import RunDir
 
 REACH_SECONDS = 10.0
 """How long to look for the launcher's liveliness token on its bus."""
@@ -27,7 +27,7 @@ FLUSH_SECONDS = 0.5
 
 
 def send(run_dir: Path, command: str, reason: str) -> None:
-    endpoint, run_id = read_launcher_address(run_dir)
+    endpoint, run_id = RunDir(run_dir).read_launcher_address()
     with open_session(BusConfig(mode="client", connect=[endpoint], listen=[])) as session:
         node = Node(session, run_id, "control", "0")
         try:

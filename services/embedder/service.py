@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import logging
 import time
-from pathlib import Path
 
 from actgen.bus import schemas
 from actgen.bus.codec import encode
 from actgen.bus.node import POLL_SECONDS, Node
 from actgen.config import RunConfig
-from actgen.embedding.pipeline import EMBEDDINGS_FILE, build_embeddings
+from actgen.embedding.pipeline import build_embeddings
 from actgen.embedding.table import EmbeddingTable
+from actgen.runs import RunDir
 
 log = logging.getLogger("actgen.embedder")
 
@@ -26,13 +26,13 @@ def embeddings_body(table: EmbeddingTable, env: str) -> dict:
 
 
 class EmbedderService:
-    def __init__(self, node: Node, run: RunConfig, run_dir: Path, instance: str):
+    def __init__(self, node: Node, run: RunConfig, run_dir: RunDir, instance: str):
         self.node, self.run_config, self.run_dir = node, run, run_dir
 
     def run(self) -> None:
         started = time.time()
         table = build_embeddings(self.run_config, self.run_dir, progress=False)
-        saved = self.run_dir / EMBEDDINGS_FILE
+        saved = self.run_dir.embeddings
         log.info("embeddings %s (model %s)", "built" if saved.stat().st_mtime >= started else f"loaded from {saved}", table.model_id)
         payload = encode(schemas.EMBEDDINGS, embeddings_body(table, self.run_config.env))
         server = self.node.serve_latest(self.node.keys.embeddings)

@@ -4,29 +4,24 @@ training ends evaluates it on the test, validation and training actions (`result
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
-import safetensors.numpy
-from safetensors import safe_open
 
 from actgen.bus import schemas
 from actgen.bus.codec import encode
 from actgen.bus.node import POLL_SECONDS, Node
 from actgen.config import RunConfig
 from actgen.envs.suite import get_suite
-from actgen.fileio import atomic_write_bytes, atomic_write_json
 from actgen.policy.evaluate import EvalResult, SplitEvaluator
-from actgen.runs import BEST_WEIGHTS, load_policy_weights
+from actgen.runs import RunDir
 from actgen.splits import SPLIT_NAMES
 from services.common import LearnerWeights, fetch_embeddings
 
-RESULTS_FILE = "results.json"
 FINAL_ORDER = ("test", "val", "train")
 
 
 class EvaluatorService:
-    def __init__(self, node: Node, run: RunConfig, run_dir: Path, instance: str):
+    def __init__(self, node: Node, run: RunConfig, run_dir: RunDir, instance: str):
         self.node, self.run_config, self.run_dir = node, run, run_dir
         self.started = time.time()
 
@@ -40,7 +35,7 @@ class EvaluatorService:
             return
         self.evaluate = SplitEvaluator(run, table)
         self.learner = LearnerWeights(node, table.model_id, self.evaluate.policy_tensors())
-        self.best = self._saved_best()
+        self.best = self.run_dir.saved_best()  # of an earlier start of this evaluator, so a restart keeps it
         self.evaluated = -1 if self.best is None else self.best[1]
         latest = node.wait_for(self.learner.fetch, "weights")
         due = [] if latest is None else [latest]
@@ -68,17 +63,7 @@ class EvaluatorService:
         if self.best is None or result.score > self.best[0]:
             tensors = {name: np.array(array) for name, array in weights["tensors"].items()}
             self.best = (result.score, weights["version"], tensors)
-            metadata = {"version": str(weights["version"]), "score": repr(result.score)}
-            atomic_write_bytes(self.run_dir / BEST_WEIGHTS, safetensors.numpy.save(tensors, metadata=metadata))
-
-    def _saved_best(self) -> tuple[float, int, dict] | None:
-        """The best validated weights of an earlier start of this evaluator, so a restart keeps them."""
-        if not (self.run_dir / BEST_WEIGHTS).exists():
-            return None
-        version, tensors = load_policy_weights(self.run_dir, "best")
-        with safe_open(self.run_dir / BEST_WEIGHTS, framework="numpy") as saved:
-            score = saved.metadata().get("score")
-        return None if score is None else (float(score), version, tensors)
+            self.run_dir.save_best_weights(weights["version"], tensors, result.score)
 
     def _final(self, env_steps: int) -> None:
         _, version, tensors = self.best
@@ -86,7 +71,7 @@ class EvaluatorService:
         for name in FINAL_ORDER:
             self._publish(name, "final", version, results[name])
         run = self.run_config
-        atomic_write_json(self.run_dir / RESULTS_FILE, {
+        self.run_dir.write_results({
             "env": run.env, "method": run.method, "seed": run.seed, "config": run.preset, "metric": self.evaluate.suite.metric,
             "env_steps": env_steps, "wall_s": round(time.time() - self.started, 1), "best_version": version,
             "score": {name: round(results[name].score, 4) for name in SPLIT_NAMES},

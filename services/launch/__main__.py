@@ -14,9 +14,7 @@ from pathlib import Path
 
 from actgen.config import load_config
 from actgen.errors import UserError
-from actgen.record.output import VIEW_FILE
-from actgen.record.writer import RECORD_DIR
-from actgen.runs import prepare_run_dir
+from actgen.runs import RunDir
 from services.launch.launcher import Launcher, results_table
 from services.launch.supervise import RunFailed
 
@@ -53,8 +51,7 @@ def main(argv: list[str] | None = None) -> int:
         run.learner.sync = run.learner.sync or args.sync or args.in_process
         if args.rerun_url:
             run.record.rerun_url = args.rerun_url
-        run_dir = args.run or Path("runs") / f"{run.env}-{run.preset}-s{run.seed}"
-        prepare_run_dir(run_dir, run)
+        run_dir = RunDir(args.run or Path("runs") / f"{run.env}-{run.preset}-s{run.seed}").prepare(run)
         print(f"actgen: {run.env} / {run.preset} / seed {run.seed}, {run.actor.actors} actors, "
               f"{'in-process' if args.in_process else 'sync' if run.learner.sync else 'distributed'}; run directory {run_dir}", flush=True)
         results = Launcher(run, run_dir, in_process=args.in_process, quiet=args.quiet, record=not args.no_record, view=not args.no_view).start()
@@ -69,9 +66,9 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     print(results_table(results))
     if not args.no_record:
-        print(f"recorded in {run_dir / RECORD_DIR}; replay it with: actgen replay {run_dir / RECORD_DIR}")
+        print(f"recorded in {run_dir.record_dir()}; replay it with: actgen replay {run_dir.record_dir()}")
     if not args.no_view:
-        print(f"rerun view in {run_dir / VIEW_FILE}; open it with: rerun {run_dir / VIEW_FILE}")
+        print(f"rerun view in {run_dir.view}; open it with: rerun {run_dir.view}")
     return 0
 
 

@@ -10,7 +10,6 @@ the recording holds the whole run.
 
 from __future__ import annotations
 
-import json
 import os
 import socket
 import subprocess
@@ -29,10 +28,10 @@ from actgen.bus.node import Node
 from actgen.bus.session import open_session
 from actgen.config import BusConfig, RunConfig
 from actgen.errors import UserError
-from actgen.runs import LAUNCHER_FILE, run_id_of, write_launcher_address
+from actgen.runs import RunDir
 from services.actor.service import ActorService
 from services.embedder.service import EmbedderService
-from services.evaluator.service import RESULTS_FILE, EvaluatorService
+from services.evaluator.service import EvaluatorService
 from services.launch.supervise import RunFailed, ServiceProcess, Supervisor, describe_exit, last_line
 from services.learner.service import LearnerService
 from services.recorder.service import RecorderService
@@ -91,24 +90,24 @@ def observer_plan(record: bool, view: bool) -> list[tuple[str, str]]:
 
 
 class Launcher:
-    def __init__(self, run: RunConfig, run_dir: Path, in_process: bool = False, quiet: bool = False, record: bool = True, view: bool = True):
+    def __init__(self, run: RunConfig, run_dir: str | os.PathLike, in_process: bool = False, quiet: bool = False, record: bool = True, view: bool = True):
         self.run = run
-        self.run_dir = run_dir
+        self.run_dir = RunDir(run_dir)
         self.in_process = in_process
         self.quiet = quiet
         self.observers = observer_plan(record, view)
-        self.run_id = run_id_of(run_dir)
+        self.run_id = self.run_dir.run_id
         self.endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
         self.progress = Progress()
 
     def start(self) -> dict:
         """Run to the end; the contents of results.json."""
-        results = self.run_dir / RESULTS_FILE
+        results = self.run_dir.results
         results.unlink(missing_ok=True)
         with open_session(router_bus(self.endpoint, self.run.bus.lease_ms)) as session:
             say(f"bus router at {self.endpoint}, run id {self.run_id}")
             node = Node(session, self.run_id, "launcher", "0")
-            write_launcher_address(self.run_dir, self.endpoint, self.run_id)
+            self.run_dir.write_launcher_address(self.endpoint)
             try:
                 self._follow_progress(node)
                 self._ready = {name: node.inbox(node.keys.metrics(name, "*"), schemas.METRICS, capacity=4, latest_only=True)
@@ -118,15 +117,14 @@ class Launcher:
                 else:
                     self._run_processes(node, results)
             finally:
-                (self.run_dir / LAUNCHER_FILE).unlink(missing_ok=True)
+                self.run_dir.remove_launcher_address()
                 node.close()
-        return json.loads(results.read_text())
+        return self.run_dir.read_results()
 
     def _run_processes(self, node: Node, results: Path) -> None:
-        logs = self.run_dir / "logs"
-        logs.mkdir(exist_ok=True)
-        observers = [self._spawn(name, instance, logs) for name, instance in self.observers]
-        supervisor = Supervisor(self.run.supervision, node, lambda name, instance: self._spawn(name, instance, logs), say)
+        self.run_dir.logs_dir.mkdir(exist_ok=True)
+        observers = [self._spawn(name, instance) for name, instance in self.observers]
+        supervisor = Supervisor(self.run.supervision, node, self._spawn, say)
         try:
             self._wait_ready(lambda: self._check_processes(observers))
             supervisor.start(service_plan(self.run))
@@ -160,11 +158,11 @@ class Launcher:
             if not waiting:
                 return
             if time.monotonic() > deadline:
-                raise UserError(f"{', '.join(sorted(waiting))} did not start within {READY_SECONDS:.0f} s; see {self.run_dir / 'logs'}")
+                raise UserError(f"{', '.join(sorted(waiting))} did not start within {READY_SECONDS:.0f} s; see {self.run_dir.logs_dir}")
             time.sleep(POLL_SECONDS)
 
-    def _spawn(self, name: str, instance: str, logs: Path) -> ServiceProcess:
-        log = logs / f"{name if name != 'actor' else instance}.log"
+    def _spawn(self, name: str, instance: str) -> ServiceProcess:
+        log = self.run_dir.log(name if name != "actor" else instance)
         command = [sys.executable, "-m", f"services.{name}", "--run", str(self.run_dir), "--instance", instance, "--connect", self.endpoint]
         with open(log, "ab") as stream:
             process = subprocess.Popen(command, stdout=stream, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=os.environ | {"PYTHONUNBUFFERED": "1"})

@@ -5,7 +5,6 @@ from __future__ import annotations
 import logging
 import secrets
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -20,16 +19,16 @@ from actgen.envs.suite import get_suite
 from actgen.policy.build import make_policy, policy_embeddings
 from actgen.ppo.learner import PPOLearner, UpdateReport
 from actgen.ppo.rollout import Rollout
-from actgen.runs import LEARNER_CHECKPOINT
+from actgen.runs import RunDir
 from services.common import fetch_embeddings
 
 log = logging.getLogger("actgen.learner")
 
 
 class LearnerService:
-    def __init__(self, node: Node, run: RunConfig, run_dir: Path, instance: str):
+    def __init__(self, node: Node, run: RunConfig, run_dir: RunDir, instance: str):
         self.node, self.run_config, self.run_dir = node, run, run_dir
-        self.checkpoint = run_dir / LEARNER_CHECKPOINT
+        self.checkpoint = run_dir.learner_checkpoint
         self.incarnation = secrets.token_hex(8)
         self.finished_early = False
         self.producers: set[str] = set()

@@ -8,34 +8,28 @@ from __future__ import annotations
 
 import logging
 import time
-from pathlib import Path
 
 import zenoh
 
 from actgen.bus.codec import Rejected
 from actgen.bus.node import Node
-from actgen.config import RunConfig, load_saved_config
-from actgen.record.writer import PARTIAL_SUFFIX, RECORD_DIR, RunRecorder
-from actgen.runs import CONFIG_FILE
+from actgen.config import RunConfig
+from actgen.record.writer import PARTIAL_SUFFIX, RunRecorder
+from actgen.runs import RunDir
 from services.recorder.lifetime import BATCH, ObserverLifetime, RunPresence, observe
 
 log = logging.getLogger("actgen.recorder")
 
 
-def record_dir(run_dir: Path, instance: str) -> Path:
-    """Where a recorder writes: `record/`, or `record/<instance>/` for a second recorder of a run."""
-    return run_dir / RECORD_DIR if instance == "0" else run_dir / RECORD_DIR / instance
-
-
 class RecorderService:
-    def __init__(self, node: Node, run: RunConfig, run_dir: Path, instance: str):
+    def __init__(self, node: Node, run: RunConfig, run_dir: RunDir, instance: str):
         self.node = node
         self.subscriber = node.session.declare_subscriber(node.keys.everything, zenoh.handlers.FifoChannel(run.record.queue))
         self.presence = RunPresence(node)
         self.lifetime = ObserverLifetime(node, self.presence, run.record.linger_seconds)
         # The run's config as saved, not this process's copy (which has its own bus endpoints).
-        saved = load_saved_config(run_dir / CONFIG_FILE)
-        directory = record_dir(run_dir, instance)
+        saved = run_dir.read_config()
+        directory = run_dir.record_dir(instance)
         for unfinished in sorted(directory.glob("*" + PARTIAL_SUFFIX)):  # before this recorder opens its own
             log.warning("%s was left unfinished by an earlier recorder; recover it with `actgen salvage %s`", unfinished, unfinished)
         self.recorder = RunRecorder(directory, node.keys.run_id, saved.to_json(), run.record)

@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import logging
 import time
-from pathlib import Path
 
 from actgen.bus import schemas
 from actgen.bus.node import Node
 from actgen.config import RunConfig
 from actgen.record.channels import CHANNELS, topic_pattern
-from actgen.record.output import VIEW_FILE, RerunOutput, has_display, set_aside, start_viewer
+from actgen.record.output import RerunOutput, has_display, set_aside, start_viewer
 from actgen.record.view import SHOWN, RunView
+from actgen.runs import RunDir
 from services.recorder.lifetime import BATCH, ObserverLifetime, RunPresence, observe
 
 log = logging.getLogger("actgen.viewer")
@@ -30,17 +30,17 @@ def live_viewer_url(run: RunConfig) -> str | None:
 
 
 class ViewerService:
-    def __init__(self, node: Node, run: RunConfig, run_dir: Path, instance: str):
+    def __init__(self, node: Node, run: RunConfig, run_dir: RunDir, instance: str):
         self.node = node
         root = node.keys.root
         self.inboxes = [node.inbox(f"{root}/{topic_pattern(kind)}", CHANNELS[kind].schema, capacity=run.record.queue) for kind in SHOWN]
         self.control = node.inbox(node.keys.control, schemas.CONTROL, capacity=16)
         self.presence = RunPresence(node)
         self.lifetime = ObserverLifetime(node, self.presence, run.record.linger_seconds)
-        kept = set_aside(run_dir / VIEW_FILE)
+        kept = set_aside(run_dir.view)
         if kept is not None:
             log.info("kept the view of the run's earlier part as %s", kept)
-        self.output = RerunOutput(run_dir / VIEW_FILE, node.keys.run_id, live_viewer_url(run))
+        self.output = RerunOutput(run_dir.view, node.keys.run_id, live_viewer_url(run))
         self.view = RunView(self.output.stream, run.record.frames_per_second)
         self.flushed_at = time.monotonic()
 
