@@ -22,10 +22,11 @@ class RunDir:
     """One run's directory and the one place that names its files.
 
     Its paths are those of the README's "What a run writes" table, one property (or method, for
-    those with a name in them) per entry; nothing else spells a run directory's file names. It
-    also reads and writes the files that belong to the run rather than to one component: the
-    config, the best validated weights, the results and the launcher's address. Every write is
-    atomic (`actgen.fileio`). It is a path-like, so it can be given wherever a path is expected.
+    those that take a name) per entry, so that code reading or writing a run's files takes their
+    names from here. It also reads and writes the files that belong to the run rather than to one
+    component: the config, the best validated weights, the results and the launcher's address.
+    Every write is atomic (`actgen.fileio`). It is a path-like: it can be given wherever a path is
+    expected.
     """
 
     def __init__(self, path: str | os.PathLike):

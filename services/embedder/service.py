@@ -31,7 +31,7 @@ class EmbedderService:
 
     def run(self) -> None:
         started = time.time()
-        table = build_embeddings(self.run_config, self.run_dir, progress=False)
+        table = build_embeddings(self.run_config, self.run_dir.path, progress=False)
         saved = self.run_dir.embeddings
         log.info("embeddings %s (model %s)", "built" if saved.stat().st_mtime >= started else f"loaded from {saved}", table.model_id)
         payload = encode(schemas.EMBEDDINGS, embeddings_body(table, self.run_config.env))
