@@ -1,6 +1,5 @@
 """`EnvSuite.spec`: what the policy sees and emits, known without building an env, and equal to what the env does."""
 
-import numpy as np
 import pytest
 
 from actgen.config import load_config

@@ -24,7 +24,6 @@ from torch.distributions import Beta, Categorical
 from actgen.config import PolicyConfig
 from actgen.envs.spec import ActionHead
 from actgen.policy.normalize import RunningNorm
-from actgen.policy.normalize import RunningNorm
 
 IMAGE_CHANNELS_CONV = (16, 16, 32, 32, 32)
 """Channels of the five stride-2 3x3 convolutions of the image encoder (reference CNNBase_NEW)."""

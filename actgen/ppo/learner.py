@@ -13,11 +13,12 @@ import torch
 from actgen.config import RunConfig
 from actgen.errors import UserError
 from actgen.fileio import atomic_write_bytes
-from actgen.policy.normalize import ReturnScaler
 from actgen.policy.utility import UtilityPolicy
 from actgen.ppo.gae import advantages, next_values
+from actgen.ppo.normalize import ReturnScaler
 from actgen.ppo.rollout import Rollout
 from actgen.ppo.update import Batch, linear_lr, ppo_update
+from actgen.runs import RunDir
 
 CHECKPOINT_FORMAT = "actgen-learner-checkpoint-1"
 CHECKPOINT_KEYS = frozenset({"format", "version", "env_steps", "policy", "optimizer", "generator", "reward_scaler", "dropped"})
@@ -180,3 +181,11 @@ def load_checkpoint_state(path: Path, device: torch.device) -> dict:
     if missing:
         raise UserError(f"checkpoint {path} lacks {', '.join(missing)}; delete it to start over")
     return state
+
+
+def run_policy_weights(run_dir: RunDir, which: str) -> tuple[int, dict[str, np.ndarray]]:
+    """(version, tensors) of a run's policy: the best validated ("best") or the learner's latest checkpoint ("latest")."""
+    if which == "best":
+        return run_dir.load_best_weights()
+    state = load_checkpoint_state(run_dir.learner_checkpoint, torch.device("cpu"))
+    return int(state["version"]), {name: tensor.numpy() for name, tensor in state["policy"].items()}

@@ -19,6 +19,7 @@ from actgen.envs.gym_vector import GymListVectorEnv
 from actgen.envs.spec import ActionHead
 from actgen.envs.suite import EnvSuite
 from actgen.errors import UserError
+from actgen.runs import RunDir
 from actgen.splits import Splits, reference_splits
 
 STATE_SCALE_FLOOR = 1e-3
@@ -72,7 +73,7 @@ class CreateSuite(EnvSuite):
 
     @staticmethod
     def _dataset_dir(run_dir: Path, kind: str) -> Path:
-        return Path(run_dir) / "datasets" / f"create-{kind}"
+        return RunDir(run_dir).datasets(f"create-{kind}")
 
 
 SUITE = CreateSuite()

@@ -16,6 +16,7 @@ from actgen.envs.gridworld import datasets
 from actgen.envs.gridworld.dynamics import DIRECTION_DELTAS, MOVES_PER_ACTION, NUM_ACTIONS, macro_moves
 from actgen.envs.gridworld.env import OBSERVATION_SPACE, GridworldVector
 from actgen.envs.suite import EnvSuite
+from actgen.runs import RunDir
 from actgen.splits import Splits, random_splits, reference_splits
 
 
@@ -75,7 +76,7 @@ class GridworldSuite(EnvSuite):
 
     @staticmethod
     def _dataset_dir(run_dir: Path) -> Path:
-        return Path(run_dir) / "datasets" / "gridworld"
+        return RunDir(run_dir).datasets("gridworld")
 
 
 SUITE = GridworldSuite()

@@ -18,6 +18,7 @@ from actgen.envs.stacking.config import StackingConfig
 from actgen.envs.stacking.env import StackingEnv, observation_space
 from actgen.envs.stacking.shapes import NUM_SHAPES, SHAPE_TYPES
 from actgen.envs.suite import EnvSuite
+from actgen.runs import RunDir
 from actgen.splits import Splits
 
 DATASET_DIR = "stacking-images"
@@ -89,7 +90,7 @@ class StackingSuite(EnvSuite):
 
     @staticmethod
     def _dataset_dir(run_dir: Path) -> Path:
-        return Path(run_dir) / "datasets" / DATASET_DIR
+        return RunDir(run_dir).datasets(DATASET_DIR)
 
 
 SUITE = StackingSuite()
