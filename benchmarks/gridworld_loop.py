@@ -36,6 +36,8 @@ from actgen.runs import LEARNER_CHECKPOINT, prepare_run_dir
 
 RECENT_EPISODES = 2000
 """Training episodes the printed training success is the mean of."""
+INCARNATION = "loop"
+"""The one learner start of this loop (the bus tells starts apart; here there is one)."""
 
 
 def main() -> None:
@@ -62,7 +64,7 @@ def main() -> None:
         weights = learner.weights()
         for agent, collector in zip(agents, collectors):
             agent.load_weights(weights)
-            rollout, episodes = collector.collect(agent.act, learner.version, table.model_id)
+            rollout, episodes = collector.collect(agent.act, learner.version, table.model_id, INCARNATION)
             learner.offer(rollout)
             scores += [episode.score for episode in episodes]
         report = learner.update()

@@ -15,11 +15,12 @@ import torch
 
 from actgen.bus import schemas
 from actgen.bus.codec import Context
-from actgen.bus.node import Node
+from actgen.bus.node import Inbox, Node
 from actgen.bus.session import open_session
 from actgen.config import RunConfig, load_saved_config
 from actgen.embedding.table import EmbeddingTable
 from actgen.errors import UserError
+from actgen.ppo.weights import PolicyWeights
 from actgen.runs import CONFIG_FILE, run_id_of
 
 
@@ -72,10 +73,7 @@ def fetch_embeddings(node: Node, num_actions: int) -> EmbeddingTable | None:
 
     def fetch() -> EmbeddingTable | None:
         body = node.fetch_latest(node.keys.embeddings, schemas.EMBEDDINGS, context)
-        if body is None:
-            return None
-        return EmbeddingTable(ids=body["ids"], vectors=body["vectors"], split=body["split"], cluster=body["cluster"],
-                              method=body["method"], model_id=body["model_id"])
+        return None if body is None else EmbeddingTable.from_body(body)
 
     return node.wait_for(fetch, "embeddings")
 
@@ -105,14 +103,20 @@ class LearnerWeights:
         shapes and dtypes, the current incarnation and (if given) at least `current_version`."""
         return Context(model_id=self.model_id, tensor_shapes=self.tensor_shapes, current_version=current_version, incarnation=self.incarnation)
 
-    def fetch(self) -> dict | None:
+    def fetch(self) -> PolicyWeights | None:
         """The learner's latest weights from its queryable (None if it serves none yet); their
         incarnation becomes the current one."""
         body = self.node.fetch_latest(self.node.keys.weights, schemas.WEIGHTS, Context(model_id=self.model_id, tensor_shapes=self.tensor_shapes))
-        if body is not None:
-            self.incarnation = body["incarnation"]
-            self._learner.departed.clear()
-        return body
+        if body is None:
+            return None
+        weights = PolicyWeights.from_body(body)
+        self.incarnation = weights.incarnation
+        self._learner.departed.clear()
+        return weights
+
+    def published(self, inbox: Inbox, current_version: int | None = None) -> list[PolicyWeights]:
+        """The weights `inbox` has received that match `context(current_version)`, oldest first."""
+        return [PolicyWeights.from_body(body) for _, body in inbox.drain(self.context(current_version))]
 
     def learner_gone(self) -> bool:
         """Whether the learner's token went away and has not come back."""

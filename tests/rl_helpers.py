@@ -22,6 +22,8 @@ from actgen.policy.utility import UtilityPolicy
 from actgen.ppo.rollout import Rollout, RolloutCollector
 
 CLUSTERS = 10
+LEARNER_START = "learner-start-1"
+"""The incarnation of the learner the tests' rollouts and weights belong to (where no learner runs)."""
 
 
 def smoke_config(*overrides: str) -> RunConfig:
@@ -61,8 +63,8 @@ class Actor:
         self.collector = RolloutCollector(self.env, run.ppo.rollout_steps, name, seed)
         self.model_id = table.model_id
 
-    def collect(self, version: int = 0) -> tuple[Rollout, list[EpisodeSummary]]:
-        return self.collector.collect(self.agent.act, version, self.model_id)
+    def collect(self, version: int = 0, incarnation: str = LEARNER_START) -> tuple[Rollout, list[EpisodeSummary]]:
+        return self.collector.collect(self.agent.act, version, self.model_id, incarnation)
 
 
 def eventually(probe: Callable[[], Any], what: str, patience: float) -> Any:

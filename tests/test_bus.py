@@ -20,11 +20,11 @@ from actgen.bus.node import Node
 from actgen.bus.session import effective_settings, open_session, zenoh_config
 from actgen.config import BusConfig
 from actgen.errors import UserError
+from actgen.ppo.weights import PolicyWeights
 from actgen.runs import run_id_of
 import rl_helpers
-from rl_helpers import ground_truth_table, policy_for, policy_tensors, smoke_config
+from rl_helpers import LEARNER_START, ground_truth_table, policy_for, policy_tensors, smoke_config
 from services.common import LearnerWeights, fetch_embeddings
-from services.embedder.service import embeddings_body
 from services.launch.launcher import free_loopback_port
 
 RUN_ID = "bus-test"
@@ -87,7 +87,7 @@ def test_an_unreadable_zenoh_config_file_is_a_user_error(tmp_path):
 
 def test_a_late_joiner_gets_the_embeddings_from_the_queryable(endpoint, table):
     with node(endpoint, "embedder") as embedder:
-        payload = encode(schemas.EMBEDDINGS, embeddings_body(table, "gridworld"))
+        payload = encode(schemas.EMBEDDINGS, table.to_body("gridworld"))
         embedder.serve_latest(embedder.keys.embeddings).update(payload)
         embedder.publisher(embedder.keys.embeddings, reliable=True).put(payload)  # before anyone listens
         with node(endpoint, "actor", "actor-late") as late:
@@ -103,8 +103,7 @@ def test_a_late_joiner_gets_the_latest_weights_and_then_the_newer_ones(endpoint,
 
     def weights(version: int) -> bytes:
         scaled = {name: array + version for name, array in tensors.items()}
-        return encode(schemas.WEIGHTS, {"incarnation": "learner-start-1", "version": version, "model_id": table.model_id, "env_steps": 256 * version, "final": False,
-                                        "published_at": time.time(), "tensors": scaled})
+        return encode(schemas.WEIGHTS, PolicyWeights(LEARNER_START, version, table.model_id, 256 * version, False, time.time(), scaled).to_body())
 
     with node(endpoint, "learner") as learner:
         publisher = learner.publisher(learner.keys.weights, reliable=True)
@@ -117,15 +116,15 @@ def test_a_late_joiner_gets_the_latest_weights_and_then_the_newer_ones(endpoint,
             inbox = late.inbox(late.keys.weights, schemas.WEIGHTS, latest_only=True, capacity=2)
             # as the actor does: a session just opened may not know the queryable yet, so ask again
             latest = late.wait_for(follower.fetch, "weights", timeout=PATIENCE_SECONDS, retry_seconds=0.05)
-            assert follower.incarnation == "learner-start-1" and latest["version"] == 2 and latest["env_steps"] == 512
+            assert follower.incarnation == LEARNER_START and latest.version == 2 and latest.env_steps == 512
             name = next(iter(tensors))
-            np.testing.assert_array_equal(latest["tensors"][name], tensors[name] + 2)
+            np.testing.assert_array_equal(latest.tensors[name], tensors[name] + 2)
 
             server.update(weights(3))
             eventually(lambda: publisher.matching_status.matching, "the late joiner's subscription at the learner")
             publisher.put(weights(3))
-            newer = eventually(lambda: inbox.drain(follower.context()), "the next weights")
-            assert [body["version"] for _, body in newer] == [3]
+            newer = eventually(lambda: follower.published(inbox), "the next weights")
+            assert [weights.version for weights in newer] == [3]
 
 
 def test_a_query_with_no_server_gives_none(endpoint):

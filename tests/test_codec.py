@@ -14,8 +14,9 @@ import torch
 from actgen.bus import schemas
 from actgen.bus.codec import Context, Rejected, RejectionCounter, decode, encode
 from actgen.policy.utility import PolicyOutput, sample_actions
-from services.embedder.service import embeddings_body
-from rl_helpers import Actor, ground_truth_table, policy_for, policy_tensors, smoke_config
+from actgen.ppo.rollout import EpisodeReport
+from actgen.ppo.weights import PolicyWeights
+from rl_helpers import LEARNER_START, Actor, ground_truth_table, policy_for, policy_tensors, smoke_config
 
 NUM_ACTIONS = 1024
 
@@ -30,12 +31,10 @@ def bodies() -> dict[str, dict]:
     assert rollout.truncated.any() and len(episodes) > 0, "the rollout must hold truncations and finished episodes"
     image = actor.env.render(0)
     return {
-        "actgen.embeddings": embeddings_body(table, "gridworld"),
-        "actgen.weights": {"incarnation": "learner-start-1", "version": 3, "model_id": table.model_id, "env_steps": 2048, "final": False, "published_at": time.time(),
-                           "tensors": policy_tensors(policy_for(run, table))},
-        "actgen.rollout": {**rollout.to_body(), "incarnation": "learner-start-1"},
-        "actgen.episode": {"actor": "actor-0", "version": 3, "env_index": episodes[0].env_index, "episode_return": episodes[0].episode_return,
-                           "score": episodes[0].score, "length": episodes[0].length, "action_set": episodes[0].action_set},
+        "actgen.embeddings": table.to_body("gridworld"),
+        "actgen.weights": PolicyWeights(LEARNER_START, 3, table.model_id, 2048, False, time.time(), policy_tensors(policy_for(run, table))).to_body(),
+        "actgen.rollout": rollout.to_body(),
+        "actgen.episode": EpisodeReport("actor-0", 3, episodes[0]).to_body(),
         "actgen.frame": {"actor": "actor-0", "version": 3, "env_index": 0, "step": 256, "image": image,
                          "action_set": rollout.set_table[0], "choice": 4, "params": np.zeros(0, np.float32)},
         "actgen.metrics": {"service": "learner", "instance": "0", "step": 3, "time": time.time(),

@@ -59,7 +59,7 @@ def learner_and_rollouts(run: RunConfig, count: int) -> tuple[PPOLearner, list]:
     agent = Agent(make_policy(run, env, embeddings.shape[1]), embeddings.numpy(), torch.device("cpu"), seed=3)
     agent.load_weights({name: tensor.numpy() for name, tensor in policy.state_dict().items()})
     collector = RolloutCollector(env, STEPS, "actor-0", seed=4)
-    rollouts = [collector.collect(agent.act, 0, "model")[0] for _ in range(count)]
+    rollouts = [collector.collect(agent.act, 0, "model", "learner-start")[0] for _ in range(count)]
     return PPOLearner(policy, embeddings, run, torch.device("cpu")), rollouts
 
 

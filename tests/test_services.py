@@ -337,11 +337,11 @@ def send_bad_rollouts(node: Node, run: RunConfig, run_dir: Path, current: int) -
     and a payload that is not a message."""
     table = EmbeddingTable.load(run_dir / "embeddings.npz")
     actor = Actor(run, table, "intruder")
-    rollout, _ = actor.collect(version=0)
     publisher = node.publisher(node.keys.rollouts("intruder"), reliable=True)
     wait_until(lambda: publisher.matching_status.matching, "the learner's subscription")
     learner_start = node.wait_for(lambda: node.fetch_latest(node.keys.weights, schemas.WEIGHTS), "weights")["incarnation"]
-    body = {**rollout.to_body(), "incarnation": learner_start}
+    rollout, _ = actor.collect(version=0, incarnation=learner_start)
+    body = rollout.to_body()
     past_the_set = body["choice"].copy()
     past_the_set[0, 0] = body["set_table"].shape[1]
     for bad in ({"version": 0}, {"version": current + 1000}, {"version": current, "choice": past_the_set}):

@@ -11,8 +11,10 @@
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -79,6 +81,16 @@ class EmbeddingTable:
         if (self.cluster[~in_train] != OUTSIDE).any() or (self.cluster[in_train] < 0).any():
             return "cluster must be >= 0 exactly on the training actions"
         return None
+
+    def to_body(self, env: str) -> dict[str, Any]:
+        """The embeddings message (`actgen.bus.schemas.EMBEDDINGS`) of this table, for the actions of `env`."""
+        return {"env": env, "method": self.method, "model_id": self.model_id, **{name: getattr(self, name) for name in ARRAYS}}
+
+    @classmethod
+    def from_body(cls, body: Mapping[str, Any]) -> EmbeddingTable:
+        """The table an embeddings message carries (its `env` names the environment, which the
+        receiver knows already: the table does not hold it)."""
+        return cls(**{name: body[name] for name in ARRAYS}, method=body["method"], model_id=body["model_id"])
 
     def save(self, path: str | Path) -> None:
         atomic_save_npz(path, **{name: getattr(self, name) for name in ARRAYS}, method=np.array(self.method), model_id=np.array(self.model_id))

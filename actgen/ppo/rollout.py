@@ -9,11 +9,13 @@ policy lag). Where an episode was truncated, the observation it reached is in `t
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 
+from actgen.bus.message import FlatMessage
 from actgen.envs.vector import EpisodeSummary, VectorEnv
 
 Act = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
@@ -21,7 +23,9 @@ Act = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarra
 
 
 @dataclass
-class Rollout:
+class Rollout(FlatMessage):
+    """One rollout, as the actor sends it (`actgen.bus.schemas.ROLLOUT`: every field is one of the message's)."""
+
     actor: str
     sequence: int
     version: int
@@ -37,21 +41,33 @@ class Rollout:
     reward: np.ndarray
     terminated: np.ndarray
     truncated: np.ndarray
+    incarnation: str
+    """The learner start whose weights (of `version`) collected it."""
 
     @property
     def env_steps(self) -> int:
         return int(self.choice.size)
 
-    def to_body(self) -> dict:
-        return {f.name: getattr(self, f.name) for f in fields(self)}
-
-    @classmethod
-    def from_body(cls, body: dict) -> Rollout:
-        return cls(**{f.name: body[f.name] for f in fields(cls)})
-
     def action_sets(self) -> np.ndarray:
         """The set of every step, [T, N, K]."""
         return self.set_table[self.set_index]
+
+
+@dataclass(frozen=True)
+class EpisodeReport:
+    """A finished episode as an actor reports it (`actgen.bus.schemas.EPISODE`): which actor, with
+    the weights of which version."""
+
+    actor: str
+    version: int
+    episode: EpisodeSummary
+
+    def to_body(self) -> dict[str, Any]:
+        return {"actor": self.actor, "version": self.version, **{f.name: getattr(self.episode, f.name) for f in fields(EpisodeSummary)}}
+
+    @classmethod
+    def from_body(cls, body: Mapping[str, Any]) -> EpisodeReport:
+        return cls(body["actor"], body["version"], EpisodeSummary(**{f.name: body[f.name] for f in fields(EpisodeSummary)}))
 
 
 class RolloutCollector:
@@ -64,7 +80,9 @@ class RolloutCollector:
         self.sequence = 0
         self.obs = env.reset(seed)
 
-    def collect(self, act: Act, version: int, model_id: str) -> tuple[Rollout, list[EpisodeSummary]]:
+    def collect(self, act: Act, version: int, model_id: str, incarnation: str) -> tuple[Rollout, list[EpisodeSummary]]:
+        """The next rollout, acting with the weights of `version` of learner start `incarnation`
+        (for embeddings `model_id`), and the episodes that ended in it."""
         env, steps = self.env, self.steps
         obs = np.empty((steps, *self.obs.shape), dtype=self.obs.dtype)
         choice = np.empty((steps, env.num_envs), dtype=np.int64)
@@ -105,6 +123,7 @@ class RolloutCollector:
             reward=reward,
             terminated=terminated,
             truncated=truncated,
+            incarnation=incarnation,
         )
         self.sequence += 1
         return rollout, episodes

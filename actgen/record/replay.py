@@ -13,6 +13,7 @@ from actgen.bus.codec import Rejected
 from actgen.config import RunConfig
 from actgen.embedding.table import EmbeddingTable
 from actgen.errors import UserError
+from actgen.ppo.weights import PolicyWeights
 from actgen.record.output import RerunOutput
 from actgen.record.reader import message_count, read_config, read_messages, read_run_id
 from actgen.record.view import RunView
@@ -68,18 +69,17 @@ def recorded_policy(files: list[Path], version: int | None = None) -> RecordedPo
         except Rejected as error:
             raise UserError(f"{message.topic} in the recording is invalid: {error}") from None
         if message.topic == "embeddings":
-            table = EmbeddingTable(ids=body["ids"], vectors=body["vectors"], split=body["split"], cluster=body["cluster"],
-                                   method=body["method"], model_id=body["model_id"])
+            table = EmbeddingTable.from_body(body)
             continue
         versions.append(body["version"])
         if version is None or body["version"] == version:
-            weights = body
+            weights = PolicyWeights.from_body(body)
     if table is None:
         raise UserError(f"no embeddings in {', '.join(map(str, files))}")
     if weights is None:
         held = f"versions {min(versions)} to {max(versions)}" if versions else "no weights"
         raise UserError(f"no weights version {version} in the recording (it holds {held})")
-    if weights["model_id"] != table.model_id:
-        raise UserError(f"weights version {weights['version']} belong to embeddings {weights['model_id']}, the recording's are {table.model_id}")
-    tensors = {name: np.array(tensor) for name, tensor in weights["tensors"].items()}
-    return RecordedPolicy(read_config(files[0]), table, weights["version"], tensors)
+    if weights.model_id != table.model_id:
+        raise UserError(f"weights version {weights.version} belong to embeddings {weights.model_id}, the recording's are {table.model_id}")
+    tensors = {name: np.array(tensor) for name, tensor in weights.tensors.items()}
+    return RecordedPolicy(read_config(files[0]), table, weights.version, tensors)

@@ -17,7 +17,8 @@ from actgen.envs.suite import get_suite
 from actgen.envs.vector import EpisodeSummary
 from actgen.policy.agent import Agent
 from actgen.policy.build import make_policy, policy_embeddings
-from actgen.ppo.rollout import RolloutCollector
+from actgen.ppo.rollout import EpisodeReport, RolloutCollector
+from actgen.ppo.weights import PolicyWeights
 from services.common import LearnerWeights, fetch_embeddings
 
 
@@ -69,12 +70,12 @@ class ActorService:
             if self.version == self.collected_version and collected >= per_version:
                 time.sleep(POLL_SECONDS)
                 continue
-            rollout, finished = collector.collect(self._act, self.version, self.model_id)
+            rollout, finished = collector.collect(self._act, self.version, self.model_id, self.learner.incarnation)
             collected = collected + 1 if rollout.version == self.collected_version else 1
             self.collected_version = rollout.version
-            rollouts.put(encode(schemas.ROLLOUT, {**rollout.to_body(), "incarnation": self.learner.incarnation}))
+            rollouts.put(encode(schemas.ROLLOUT, rollout.to_body()))
             for episode in finished:
-                episodes.put(encode(schemas.EPISODE, self._episode_body(episode)))
+                episodes.put(encode(schemas.EPISODE, EpisodeReport(self.instance, self.version, episode).to_body()))
             steps += rollout.env_steps
             node.publish_metrics(collector.sequence, self._metrics(finished, steps / (time.perf_counter() - started)))
 
@@ -100,26 +101,21 @@ class ActorService:
             latest = self.learner.fetch()
             if latest is None:
                 return False
-            if latest["incarnation"] != previous:
+            if latest.incarnation != previous:
                 self.version = self.collected_version = -1
             offered.append(latest)
-        offered += [body for _, body in self.weights.drain(self.learner.context(current_version=self.version))]
-        for body in offered:
-            if body["version"] > self.version:
-                self._adopt(body)
+        offered += self.learner.published(self.weights, current_version=self.version)
+        for weights in offered:
+            if weights.version > self.version:
+                self._adopt(weights)
         return True
 
-    def _adopt(self, body: dict) -> None:
+    def _adopt(self, weights: PolicyWeights) -> None:
         self.adopted_at = time.monotonic()
-        self.agent.load_weights(body["tensors"])
-        self.version = body["version"]
-        self.final = body["final"]
-        self.latency = max(0.0, time.time() - body["published_at"])
-
-    def _episode_body(self, episode: EpisodeSummary) -> dict:
-        return {"actor": self.instance, "version": self.version, "env_index": episode.env_index,
-                "episode_return": episode.episode_return, "score": episode.score, "length": episode.length,
-                "action_set": episode.action_set}
+        self.agent.load_weights(weights.tensors)
+        self.version = weights.version
+        self.final = weights.final
+        self.latency = max(0.0, time.time() - weights.published_at)
 
     def _send_frame(self, action_set: np.ndarray, choice: int, params: np.ndarray) -> None:
         """Env 0 as it is when the agent makes its choice, with the choice and the available set."""

@@ -11,18 +11,12 @@ from actgen.bus.codec import encode
 from actgen.bus.node import POLL_SECONDS, Node
 from actgen.config import RunConfig
 from actgen.embedding.pipeline import EMBEDDINGS_FILE, build_embeddings
-from actgen.embedding.table import EmbeddingTable
 
 log = logging.getLogger("actgen.embedder")
 
 METRICS_EVERY_SECONDS = 2.0
 """The embedder's metrics are gauges, repeated: a single message can be dropped under congestion
 (it follows the large embeddings message) and then no recorder or viewer would ever see it."""
-
-
-def embeddings_body(table: EmbeddingTable, env: str) -> dict:
-    return {"env": env, "method": table.method, "model_id": table.model_id, "ids": table.ids,
-            "vectors": table.vectors, "split": table.split, "cluster": table.cluster}
 
 
 class EmbedderService:
@@ -34,7 +28,7 @@ class EmbedderService:
         table = build_embeddings(self.run_config, self.run_dir, progress=False)
         saved = self.run_dir / EMBEDDINGS_FILE
         log.info("embeddings %s (model %s)", "built" if saved.stat().st_mtime >= started else f"loaded from {saved}", table.model_id)
-        payload = encode(schemas.EMBEDDINGS, embeddings_body(table, self.run_config.env))
+        payload = encode(schemas.EMBEDDINGS, table.to_body(self.run_config.env))
         server = self.node.serve_latest(self.node.keys.embeddings)
         server.update(payload)
         self.node.publisher(self.node.keys.embeddings, reliable=True).put(payload)

@@ -17,6 +17,7 @@ from actgen.config import RunConfig
 from actgen.envs.suite import get_suite
 from actgen.fileio import atomic_write_bytes, atomic_write_json
 from actgen.policy.evaluate import EvalResult, SplitEvaluator
+from actgen.ppo.weights import PolicyWeights
 from actgen.runs import BEST_WEIGHTS, load_policy_weights
 from actgen.splits import SPLIT_NAMES
 from services.common import LearnerWeights, fetch_embeddings
@@ -34,7 +35,7 @@ class EvaluatorService:
         run, node = self.run_config, self.node
         # Subscribed before anything else, so that no version due for validation (version 0
         # included) is published before this evaluator listens.
-        weights = node.inbox(node.keys.weights, schemas.WEIGHTS, capacity=256)
+        inbox = node.inbox(node.keys.weights, schemas.WEIGHTS, capacity=256)
         table = fetch_embeddings(node, get_suite(run.env).num_actions)
         if table is None:
             return
@@ -47,28 +48,27 @@ class EvaluatorService:
         while not node.check_stop():
             if self.learner.learner_restarted() and (latest := self.learner.fetch()) is not None:
                 due.append(latest)
-            for _, body in weights.drain(self.learner.context()):
-                due.append(body)
-            due = [body for body in due if body["final"] or body["version"] % run.evaluator.every_versions == 0]
+            due += self.learner.published(inbox)
+            due = [weights for weights in due if weights.final or weights.version % run.evaluator.every_versions == 0]
             if not due:
                 node.publish_new_rejections(self.evaluated)
                 time.sleep(POLL_SECONDS * 10)
                 continue
-            body = due.pop(0)
-            if body["version"] > self.evaluated:
-                self._validate(body)
-            if body["final"]:
-                self._final(body["env_steps"])
+            weights = due.pop(0)
+            if weights.version > self.evaluated:
+                self._validate(weights)
+            if weights.final:
+                self._final(weights.env_steps)
                 return
 
-    def _validate(self, weights: dict) -> None:
-        result = self.evaluate(weights["tensors"], "val", self.run_config.evaluator.val_episodes)
-        self.evaluated = weights["version"]
-        self._publish("val", "validation", weights["version"], result)
+    def _validate(self, weights: PolicyWeights) -> None:
+        result = self.evaluate(weights.tensors, "val", self.run_config.evaluator.val_episodes)
+        self.evaluated = weights.version
+        self._publish("val", "validation", weights.version, result)
         if self.best is None or result.score > self.best[0]:
-            tensors = {name: np.array(array) for name, array in weights["tensors"].items()}
-            self.best = (result.score, weights["version"], tensors)
-            metadata = {"version": str(weights["version"]), "score": repr(result.score)}
+            tensors = {name: np.array(array) for name, array in weights.tensors.items()}
+            self.best = (result.score, weights.version, tensors)
+            metadata = {"version": str(weights.version), "score": repr(result.score)}
             atomic_write_bytes(self.run_dir / BEST_WEIGHTS, safetensors.numpy.save(tensors, metadata=metadata))
 
     def _saved_best(self) -> tuple[float, int, dict] | None:

@@ -20,6 +20,7 @@ from actgen.envs.suite import get_suite
 from actgen.policy.build import make_policy, policy_embeddings
 from actgen.ppo.learner import PPOLearner, UpdateReport
 from actgen.ppo.rollout import Rollout
+from actgen.ppo.weights import PolicyWeights
 from actgen.runs import LEARNER_CHECKPOINT
 from services.common import fetch_embeddings
 
@@ -126,9 +127,9 @@ class LearnerService:
         )
 
     def _publish_weights(self) -> None:
-        body = {"incarnation": self.incarnation, "version": self.learner.version, "model_id": self.model_id, "env_steps": self.learner.env_steps,
-                "final": self._finished(), "published_at": time.time(), "tensors": self.learner.weights()}
-        payload = encode(schemas.WEIGHTS, body)
+        weights = PolicyWeights(incarnation=self.incarnation, version=self.learner.version, model_id=self.model_id, env_steps=self.learner.env_steps,
+                                final=self._finished(), published_at=time.time(), tensors=self.learner.weights())
+        payload = encode(schemas.WEIGHTS, weights.to_body())
         self.weights_server.update(payload)
         self.weights_publisher.put(payload)
 
