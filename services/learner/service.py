@@ -12,12 +12,13 @@ import torch
 
 from actgen.bus import schemas
 from actgen.bus.codec import Context, encode
-from actgen.bus.node import POLL_SECONDS, Liveliness, Node
+from actgen.bus.node import POLL_SECONDS, Node
 from actgen.config import RunConfig
 from actgen.devices import resolve_device
 from actgen.envs.action_sets import FixedSet
 from actgen.envs.suite import get_suite
 from actgen.policy.build import make_policy, policy_embeddings
+from actgen.ppo.batching import ActorPresence, BatchRule
 from actgen.ppo.learner import PPOLearner, UpdateReport
 from actgen.ppo.rollout import Rollout
 from actgen.ppo.weights import PolicyWeights
@@ -35,6 +36,7 @@ class LearnerService:
         self.finished_early = False
         self.producers: set[str] = set()
         """Actors that have delivered a rollout this start (sync mode waits for those alive)."""
+        self.batching = BatchRule.of(run)
 
     def run(self) -> None:
         suite = get_suite(self.run_config.env)
@@ -69,8 +71,10 @@ class LearnerService:
             alive = actors.poll()
             if self.node.finish_requested and not self.finished_early and not self.learner.finished:
                 self._finish_early()
-            batch_rollouts = self._batch_rollouts(alive)
-            if self._finished() or not self._batch_ready(actors, batch_rollouts):
+            presence = ActorPresence(alive=alive, departed=set(actors.departed), producers=self.producers)
+            batch_rollouts = self.batching.rollouts(presence)
+            pending = [(rollout.actor, rollout.version) for rollout in self.learner.pending]
+            if self._finished() or not self.batching.ready(pending, self.learner.version, presence):
                 self.node.publish_new_rejections(self.learner.version)
                 time.sleep(POLL_SECONDS)
                 continue
@@ -92,26 +96,6 @@ class LearnerService:
         self.finished_early = True
         self.learner.save_checkpoint(self.checkpoint)
         self._publish_weights()
-
-    def _batch_ready(self, actors: Liveliness, batch_rollouts: int | None) -> bool:
-        if self.run_config.learner.sync:
-            # Every configured actor, less those that have gone and not come back; a token of an
-            # actor that has never delivered a rollout (a stranger's, say) is not waited for.
-            current = {rollout.actor for rollout in self.learner.pending if rollout.version == self.learner.version}
-            expected = self.run_config.actor.actors - len((set(actors.departed) - actors.alive) & self.producers)
-            waited_for = actors.alive & self.producers
-            return bool(waited_for | current) and waited_for <= current and len(current) >= expected
-        return len(self.learner.pending) >= batch_rollouts
-
-    def _batch_rollouts(self, alive: set[str]) -> int | None:
-        """Rollouts per update: a fixed number; by default one per live actor, at most one per
-        configured actor (an actor that may collect only one rollout per version could otherwise
-        never fill the batch of a hung one); in sync mode all those of the current version."""
-        if self.run_config.learner.sync:
-            return None
-        if self.run_config.learner.rollouts_per_update:
-            return self.run_config.learner.rollouts_per_update
-        return max(1, min(self.run_config.actor.actors, len(alive)))
 
     def _rollout_context(self) -> Context:
         return Context(
