@@ -7,19 +7,17 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from actgen.errors import UserError
+from actgen.errors import UserError, reports_user_errors
 
 Command = Callable[[argparse.Namespace], int]
 
 
+@reports_user_errors("actgen")
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
     try:
         return args.command(args)
-    except UserError as error:
-        print(f"actgen: error: {error}", file=sys.stderr)
-        return 2
     except KeyboardInterrupt:
         print("actgen: interrupted; run the same command again to resume", file=sys.stderr)
         return 130

@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import logging
 import signal
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Protocol
@@ -19,13 +18,9 @@ from actgen.bus.node import Inbox, Node
 from actgen.bus.session import open_session
 from actgen.config import RunConfig, load_saved_config
 from actgen.embedding.table import EmbeddingTable
-from actgen.errors import UserError
+from actgen.errors import reports_user_errors
 from actgen.ppo.weights import PolicyWeights
 from actgen.runs import CONFIG_FILE, run_id_of
-
-
-USER_ERROR_STATUS = 2
-"""The exit status of a service stopped by a UserError: restarting it would not help."""
 
 
 class Service(Protocol):
@@ -45,25 +40,26 @@ def service_main(name: str, make: ServiceFactory, threads: Callable[[RunConfig],
     parser.add_argument("--bus-config", metavar="FILE", help="this process's zenoh json5 profile (deploy/zenoh/: its certificate, the router); replaces the run's bus settings")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format=f"%(asctime)s {name}/{args.instance} %(levelname)s %(message)s")
-    try:
-        run = load_saved_config(args.run / CONFIG_FILE)
-        if args.connect:
-            run.bus.connect = args.connect
-        if args.bus_config:
-            run.bus.config_file = args.bus_config
-        torch.set_num_threads(threads(run))
-        with open_session(run.bus) as session:
-            node = Node(session, run_id_of(args.run), name, args.instance)
-            node.stop_with("launcher", run.supervision.absence_grace_seconds)
-            for signum in (signal.SIGTERM, signal.SIGINT):
-                signal.signal(signum, lambda *_: node.request_stop())
-            try:
-                make(node, run, args.run, args.instance).run()
-            finally:
-                node.close()
-    except UserError as error:
-        print(f"actgen {name}: error: {error}", file=sys.stderr)
-        return USER_ERROR_STATUS
+    return reports_user_errors(f"actgen {name}")(_serve)(name, make, threads, args)
+
+
+def _serve(name: str, make: ServiceFactory, threads: Callable[[RunConfig], int], args: argparse.Namespace) -> int:
+    """The service's process once its arguments are parsed: config, session, signals, loop."""
+    run = load_saved_config(args.run / CONFIG_FILE)
+    if args.connect:
+        run.bus.connect = args.connect
+    if args.bus_config:
+        run.bus.config_file = args.bus_config
+    torch.set_num_threads(threads(run))
+    with open_session(run.bus) as session:
+        node = Node(session, run_id_of(args.run), name, args.instance)
+        node.stop_with("launcher", run.supervision.absence_grace_seconds)
+        for signum in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(signum, lambda *_: node.request_stop())
+        try:
+            make(node, run, args.run, args.instance).run()
+        finally:
+            node.close()
     return 0
 
 

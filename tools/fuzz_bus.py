@@ -30,7 +30,7 @@ from actgen.bus.fuzz import companion_bodies, hostile_messages
 from actgen.bus.node import POLL_SECONDS, Node
 from actgen.bus.session import open_session
 from actgen.config import BusConfig
-from actgen.errors import UserError
+from actgen.errors import UserError, reports_user_errors
 from actgen.fileio import atomic_write_json
 
 GHOSTS = ("actor", "learner")
@@ -127,6 +127,7 @@ def fuzz(node: Node, seed: int, timeout: float, oversized_limit: int | None, qui
     return report
 
 
+@reports_user_errors("fuzz_bus", TimeoutError)
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python tools/fuzz_bus.py", description="Publish hostile messages on every topic of a run.")
     parser.add_argument("--connect", action="append", default=[], metavar="ENDPOINT", help="the run's router, such as tcp/127.0.0.1:7447")
@@ -142,16 +143,12 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     oversized_limit = None if args.oversized_limit_mib is None else int(args.oversized_limit_mib * 2**20)
     bus = BusConfig(mode="client", connect=args.connect, listen=[], config_file=args.bus_config)
-    try:
-        with open_session(bus) as session:
-            node = Node(session, args.run_id, "fuzzer", "0")
-            try:
-                report = fuzz(node, args.seed, args.timeout, oversized_limit, args.quiet_seconds)
-            finally:
-                node.close()
-    except (UserError, TimeoutError) as error:
-        print(f"fuzz_bus: error: {error}", file=sys.stderr)
-        return 2
+    with open_session(bus) as session:
+        node = Node(session, args.run_id, "fuzzer", "0")
+        try:
+            report = fuzz(node, args.seed, args.timeout, oversized_limit, args.quiet_seconds)
+        finally:
+            node.close()
     if args.report:
         atomic_write_json(args.report, report)
     print(json.dumps(report, indent=2))

@@ -17,7 +17,7 @@ from actgen.bus.codec import encode
 from actgen.bus.node import POLL_SECONDS, Node
 from actgen.bus.session import open_session
 from actgen.config import BusConfig
-from actgen.errors import UserError
+from actgen.errors import UserError, reports_user_errors
 from actgen.runs import read_launcher_address
 
 REACH_SECONDS = 10.0
@@ -43,17 +43,14 @@ def send(run_dir: Path, command: str, reason: str) -> None:
             node.close()
 
 
+@reports_user_errors("actgen")
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="deploy/control.sh", description="Ask a running launcher to end its run.")
     parser.add_argument("command", choices=("finish", "stop"), help="finish: evaluate and write results now; stop: end without results")
     parser.add_argument("--run", required=True, type=Path, metavar="DIR", help="the run directory the launcher is running")
     parser.add_argument("--reason", default="asked from the command line")
     args = parser.parse_args(argv)
-    try:
-        send(args.run, args.command, args.reason)
-    except UserError as error:
-        print(f"actgen: error: {error}", file=sys.stderr)
-        return 2
+    send(args.run, args.command, args.reason)
     print(f"actgen: asked the run in {args.run} to {args.command}")
     return 0
 

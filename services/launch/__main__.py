@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 
 from actgen.config import load_config
-from actgen.errors import UserError
+from actgen.errors import UserError, reports_user_errors
 from actgen.record.output import VIEW_FILE
 from actgen.record.writer import RECORD_DIR
 from actgen.runs import prepare_run_dir
@@ -25,6 +25,7 @@ def _interrupt(signum: int, frame) -> None:
     raise KeyboardInterrupt
 
 
+@reports_user_errors("actgen")
 def main(argv: list[str] | None = None) -> int:
     # SIGTERM stops a run as Ctrl-C does; SIGINT too when the shell started us with it ignored.
     signal.signal(signal.SIGTERM, _interrupt)
@@ -58,9 +59,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"actgen: {run.env} / {run.preset} / seed {run.seed}, {run.actor.actors} actors, "
               f"{'in-process' if args.in_process else 'sync' if run.learner.sync else 'distributed'}; run directory {run_dir}", flush=True)
         results = Launcher(run, run_dir, in_process=args.in_process, quiet=args.quiet, record=not args.no_record, view=not args.no_view).start()
-    except UserError as error:
-        print(f"actgen: error: {error}", file=sys.stderr)
-        return 2
     except RunFailed as error:
         print(f"actgen: run failed: {error}", file=sys.stderr)
         return 1

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from actgen.bus.node import Liveliness, Node
 from actgen.config import SupervisionConfig
-from services.common import USER_ERROR_STATUS
+from actgen.errors import USER_ERROR_STATUS
 
 
 class RunFailed(Exception):

@@ -14,9 +14,10 @@ import threading
 
 from actgen.bus.session import open_session
 from actgen.config import BusConfig
-from actgen.errors import UserError
+from actgen.errors import reports_user_errors
 
 
+@reports_user_errors("actgen router")
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m services.router", description="Run a zenoh router from a json5 profile.")
     parser.add_argument("--bus-config", required=True, metavar="FILE", help="the router's zenoh json5 profile")
@@ -24,13 +25,9 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     for signum in (signal.SIGTERM, signal.SIGINT):
         signal.signal(signum, lambda *_: stop.set())
-    try:
-        with open_session(BusConfig(config_file=args.bus_config)) as session:
-            print(f"actgen router {session.zid()}: serving with {args.bus_config}", flush=True)
-            stop.wait()
-    except UserError as error:
-        print(f"actgen router: error: {error}", file=sys.stderr)
-        return 2
+    with open_session(BusConfig(config_file=args.bus_config)) as session:
+        print(f"actgen router {session.zid()}: serving with {args.bus_config}", flush=True)
+        stop.wait()
     return 0
 
 
