@@ -20,8 +20,10 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Protocol
 
 import torch
+import zenoh
 
 from actgen.bus import schemas
 from actgen.bus.codec import encode
@@ -31,6 +33,7 @@ from actgen.config import BusConfig, RunConfig
 from actgen.errors import UserError
 from actgen.runs import LAUNCHER_FILE, run_id_of, write_launcher_address
 from services.actor.service import ActorService
+from services.common import Service
 from services.embedder.service import EmbedderService
 from services.evaluator.service import RESULTS_FILE, EvaluatorService
 from services.launch.supervise import RunFailed, ServiceProcess, Supervisor, describe_exit, last_line
@@ -79,13 +82,17 @@ def router_bus(endpoint: str, lease_ms: int) -> BusConfig:
     return BusConfig(mode="router", listen=[endpoint], connect=[], multicast_scouting=False, lease_ms=lease_ms)
 
 
-def service_plan(run: RunConfig) -> list[tuple[str, str]]:
+Plan = list[tuple[str, str]]
+"""(service, instance) of services to start, in order."""
+
+
+def service_plan(run: RunConfig) -> Plan:
     """(service, instance) of every service of the run, in start order."""
     actors = [("actor", f"actor-{i}") for i in range(run.actor.actors)]
     return [("embedder", "0"), ("learner", "0"), *actors, ("evaluator", "0")]
 
 
-def observer_plan(record: bool, view: bool) -> list[tuple[str, str]]:
+def observer_plan(record: bool, view: bool) -> Plan:
     """(service, instance) of the recorder and the viewer, where they are on."""
     return [(name, "0") for name, on in (("recorder", record), ("viewer", view)) if on]
 
@@ -114,41 +121,29 @@ class Launcher:
                 self._ready = {name: node.inbox(node.keys.metrics(name, "*"), schemas.METRICS, capacity=4, latest_only=True)
                                for name, _ in self.observers}
                 if self.in_process:
-                    self._run_threads(session, node, results)
+                    runner: ServiceRunner = ThreadRunner(self.run, self.run_dir, session)
                 else:
-                    self._run_processes(node, results)
+                    runner = ProcessRunner(self.run, self.run_dir, self.endpoint, node)
+                self._run(runner, node, results)
             finally:
                 (self.run_dir / LAUNCHER_FILE).unlink(missing_ok=True)
                 node.close()
         return json.loads(results.read_text())
 
-    def _run_processes(self, node: Node, results: Path) -> None:
-        logs = self.run_dir / "logs"
-        logs.mkdir(exist_ok=True)
-        observers = [self._spawn(name, instance, logs) for name, instance in self.observers]
-        supervisor = Supervisor(self.run.supervision, node, lambda name, instance: self._spawn(name, instance, logs), say)
+    def _run(self, runner: ServiceRunner, node: Node, results: Path) -> None:
+        """Observers first, the services once the observers listen, until results.json is there."""
+        runner.start_observers(self.observers)
         try:
-            self._wait_ready(lambda: self._check_processes(observers))
-            supervisor.start(service_plan(self.run))
+            self._wait_ready(runner.check)
+            runner.start_services(service_plan(self.run))
             while not results.exists():
                 self._report()
-                self._check_processes(observers)
-                supervisor.check()
+                runner.check()
                 time.sleep(POLL_SECONDS)
                 check_control(node)
         finally:
-            self._stop(node, supervisor.services, observers)
-        if supervisor.restart_counts():
-            say("restarts during the run: " + ", ".join(f"{label} {count}" for label, count in supervisor.restart_counts().items()))
-
-    @staticmethod
-    def _check_processes(observers: list[ServiceProcess]) -> None:
-        """Observers are not restarted: one that dies fails the run, as a supervised service
-        that is done for does."""
-        for observer in observers:
-            code = observer.process.poll()
-            if code is not None and code != 0:
-                raise RunFailed(f"{observer.label} stopped ({describe_exit(code)}): {last_line(observer.log)}")
+            runner.stop()
+        runner.finish()
 
     def _wait_ready(self, check: Callable[[], None]) -> None:
         """Wait for the first metrics of every observer, which each publishes once subscribed."""
@@ -162,82 +157,6 @@ class Launcher:
             if time.monotonic() > deadline:
                 raise UserError(f"{', '.join(sorted(waiting))} did not start within {READY_SECONDS:.0f} s; see {self.run_dir / 'logs'}")
             time.sleep(POLL_SECONDS)
-
-    def _spawn(self, name: str, instance: str, logs: Path) -> ServiceProcess:
-        log = logs / f"{name if name != 'actor' else instance}.log"
-        command = [sys.executable, "-m", f"services.{name}", "--run", str(self.run_dir), "--instance", instance, "--connect", self.endpoint]
-        with open(log, "ab") as stream:
-            process = subprocess.Popen(command, stdout=stream, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=os.environ | {"PYTHONUNBUFFERED": "1"})
-        return ServiceProcess(name, instance, process, log)
-
-    def _stop(self, node: Node, services: list[ServiceProcess], observers: list[ServiceProcess]) -> None:
-        """Stop the services, then the observers (which leave once the services have gone)."""
-        node.publisher(node.keys.control, reliable=True).put(encode(schemas.CONTROL, {"command": "stop", "reason": "run finished"}))
-        self._end(services, STOP_GRACE_SECONDS)
-        self._end(observers, self.run.record.linger_seconds + STOP_GRACE_SECONDS)
-
-    @staticmethod
-    def _end(services: list[ServiceProcess], grace: float) -> None:
-        deadline = time.monotonic() + grace
-        for service in services:
-            try:
-                service.process.wait(timeout=max(0.1, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                service.process.terminate()
-        for service in services:
-            try:
-                service.process.wait(timeout=5)
-            except subprocess.TimeoutExpired:
-                service.process.kill()
-                service.process.wait()
-
-    def _run_threads(self, session, launcher: Node, results: Path) -> None:
-        torch.set_num_threads(self.run.learner.torch_threads)
-        errors: list[BaseException] = []
-        observers = self._start_threads(session, self.observers, errors)
-        services: list[tuple[Node, threading.Thread]] = []
-        try:
-            self._wait_ready(lambda: self._check_threads(errors))
-            services = self._start_threads(session, service_plan(self.run), errors)
-            while not results.exists() and not errors:
-                self._report()
-                time.sleep(POLL_SECONDS)
-                check_control(launcher)
-        finally:
-            self._end_threads(services)
-            self._end_threads(observers)
-        self._check_threads(errors)
-
-    def _start_threads(self, session, plan: list[tuple[str, str]], errors: list[BaseException]) -> list[tuple[Node, threading.Thread]]:
-        started = []
-        for name, instance in plan:
-            node = Node(session, self.run_id, name, instance)
-            service = SERVICE_CLASSES[name](node, self.run, self.run_dir, instance)
-            thread = threading.Thread(target=self._guarded, args=(service, errors), name=f"{name}-{instance}", daemon=True)
-            thread.start()
-            started.append((node, thread))
-        return started
-
-    @staticmethod
-    def _end_threads(started: list[tuple[Node, threading.Thread]]) -> None:
-        for node, _ in started:
-            node.request_stop()
-        for _, thread in started:
-            thread.join(STOP_GRACE_SECONDS)
-        for node, _ in started:
-            node.close()
-
-    @staticmethod
-    def _check_threads(errors: list[BaseException]) -> None:
-        if errors:
-            raise errors[0]
-
-    @staticmethod
-    def _guarded(service, errors: list[BaseException]) -> None:
-        try:
-            service.run()
-        except BaseException as error:  # reported by the launcher's thread
-            errors.append(error)
 
     def _follow_progress(self, node: Node) -> None:
         self._node = node
@@ -262,6 +181,146 @@ class Launcher:
             version, score = self.progress.validations[-1]
             line += f", validation {score:.3f} at version {version}"
         print(line, flush=True)
+
+
+class ServiceRunner(Protocol):
+    """How the launcher runs a run's services: as processes, or as threads of its own."""
+
+    def start_observers(self, plan: Plan) -> None:
+        """Start the recorder and the viewer: they are not restarted, and they stop last."""
+
+    def start_services(self, plan: Plan) -> None:
+        """Start the services that do the run's work."""
+
+    def check(self) -> None:
+        """Raise what stops the run (RunFailed, the error a service thread died of); restart what is due."""
+
+    def stop(self) -> None:
+        """Stop the services, then the observers."""
+
+    def finish(self) -> None:
+        """After a stop at the end of the run: say what the run's end should say, or raise the
+        error a service failed with."""
+
+
+class ProcessRunner:
+    """Each service a process of its own (its log in `logs/`), supervised: restarted when it
+    dies or hangs (services.launch.supervise)."""
+
+    def __init__(self, run: RunConfig, run_dir: Path, endpoint: str, node: Node):
+        self.run = run
+        self.run_dir = run_dir
+        self.endpoint = endpoint
+        self.node = node
+        self.logs = run_dir / "logs"
+        self.logs.mkdir(exist_ok=True)
+        self.observers: list[ServiceProcess] = []
+        self.supervisor = Supervisor(run.supervision, node, self._spawn, say)
+
+    def start_observers(self, plan: Plan) -> None:
+        self.observers = [self._spawn(name, instance) for name, instance in plan]
+
+    def start_services(self, plan: Plan) -> None:
+        self.supervisor.start(plan)
+
+    def check(self) -> None:
+        """Observers are not restarted: one that dies fails the run, as a supervised service
+        that is done for does."""
+        for observer in self.observers:
+            code = observer.process.poll()
+            if code is not None and code != 0:
+                raise RunFailed(f"{observer.label} stopped ({describe_exit(code)}): {last_line(observer.log)}")
+        self.supervisor.check()
+
+    def stop(self) -> None:
+        """A stop on the control key; the services get STOP_GRACE_SECONDS to exit, the observers
+        (which leave once the services have gone) their linger time more."""
+        self.node.publisher(self.node.keys.control, reliable=True).put(encode(schemas.CONTROL, {"command": "stop", "reason": "run finished"}))
+        self._end(self.supervisor.services, STOP_GRACE_SECONDS)
+        self._end(self.observers, self.run.record.linger_seconds + STOP_GRACE_SECONDS)
+
+    def finish(self) -> None:
+        if self.supervisor.restart_counts():
+            say("restarts during the run: " + ", ".join(f"{label} {count}" for label, count in self.supervisor.restart_counts().items()))
+
+    def _spawn(self, name: str, instance: str) -> ServiceProcess:
+        log = self.logs / f"{name if name != 'actor' else instance}.log"
+        command = [sys.executable, "-m", f"services.{name}", "--run", str(self.run_dir), "--instance", instance, "--connect", self.endpoint]
+        with open(log, "ab") as stream:
+            process = subprocess.Popen(command, stdout=stream, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=os.environ | {"PYTHONUNBUFFERED": "1"})
+        return ServiceProcess(name, instance, process, log)
+
+    @staticmethod
+    def _end(services: list[ServiceProcess], grace: float) -> None:
+        deadline = time.monotonic() + grace
+        for service in services:
+            try:
+                service.process.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                service.process.terminate()
+        for service in services:
+            try:
+                service.process.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                service.process.kill()
+                service.process.wait()
+
+
+class ThreadRunner:
+    """Every service a thread of the launcher, each with a node on the launcher's session: the
+    same classes and the same bus path as processes, and torch computing with the learner's threads."""
+
+    def __init__(self, run: RunConfig, run_dir: Path, session: zenoh.Session):
+        self.run = run
+        self.run_dir = run_dir
+        self.session = session
+        self.run_id = run_id_of(run_dir)
+        self.errors: list[BaseException] = []
+        self.observers: list[tuple[Node, threading.Thread]] = []
+        self.services: list[tuple[Node, threading.Thread]] = []
+        torch.set_num_threads(run.learner.torch_threads)
+
+    def start_observers(self, plan: Plan) -> None:
+        self.observers = self._start(plan)
+
+    def start_services(self, plan: Plan) -> None:
+        self.services = self._start(plan)
+
+    def check(self) -> None:
+        if self.errors:
+            raise self.errors[0]
+
+    def stop(self) -> None:
+        self._end(self.services)
+        self._end(self.observers)
+
+    def finish(self) -> None:
+        self.check()
+
+    def _start(self, plan: Plan) -> list[tuple[Node, threading.Thread]]:
+        started = []
+        for name, instance in plan:
+            node = Node(self.session, self.run_id, name, instance)
+            service = SERVICE_CLASSES[name](node, self.run, self.run_dir, instance)
+            thread = threading.Thread(target=self._guarded, args=(service,), name=f"{name}-{instance}", daemon=True)
+            thread.start()
+            started.append((node, thread))
+        return started
+
+    def _guarded(self, service: Service) -> None:
+        try:
+            service.run()
+        except BaseException as error:  # reported by the launcher's thread
+            self.errors.append(error)
+
+    @staticmethod
+    def _end(started: list[tuple[Node, threading.Thread]]) -> None:
+        for node, _ in started:
+            node.request_stop()
+        for _, thread in started:
+            thread.join(STOP_GRACE_SECONDS)
+        for node, _ in started:
+            node.close()
 
 
 def results_table(results: dict) -> str:
