@@ -1,11 +1,15 @@
 """Pictures of the levels: the PNG command, and frames that show what the scene holds."""
 
+import runpy
+from pathlib import Path
+
 import numpy as np
 from PIL import Image
 
 from actgen.envs.create.levels import LEVELS, build_scene, load_level
 from actgen.envs.create.render import PALETTE, render
-from actgen.envs.create.render_levels import main
+
+main = runpy.run_path(str(Path(__file__).resolve().parents[2] / "scripts" / "create_render_levels.py"))["main"]
 
 TOOL_COLOURS = {PALETTE[key] for key in ("cannon", "bucket", "fixed", "bouncy", "trampoline", "fan", "funnel", "hinge", "belt_left", "belt_right")}
 

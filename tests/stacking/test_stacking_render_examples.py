@@ -1,10 +1,13 @@
-"""The documented command that writes example pictures."""
+"""The documented command that writes example pictures (scripts/stacking_render_examples.py)."""
 
 from __future__ import annotations
 
+import runpy
+from pathlib import Path
+
 from PIL import Image
 
-from actgen.envs.stacking.render_examples import main
+main = runpy.run_path(str(Path(__file__).resolve().parents[2] / "scripts" / "stacking_render_examples.py"))["main"]
 
 
 def test_render_examples_writes_the_three_pictures(tmp_path):

@@ -1,6 +1,6 @@
 """Pictures to check shape stacking by eye: an episode's frames and dataset views of a few shapes.
 
-    python -m actgen.envs.stacking.render_examples --out runs/stacking-examples
+    python scripts/stacking_render_examples.py --out runs/stacking-examples
 
 writes `episode.png` (the scene after reset and after each step of the flat-first policy, left to
 right, top to bottom), `observation.png` (the last observation the policy got: its grayscale
@@ -20,7 +20,7 @@ from PIL import Image
 from actgen.envs.stacking.env import StackingEnv
 from actgen.envs.stacking.policies import FlatFirstPolicy
 from actgen.envs.stacking.shapes import TYPE_NAMES, type_ids
-from actgen.errors import UserError
+from actgen.errors import reports_user_errors
 from actgen.fileio import atomic_write, ensure_writable_dir
 from actgen.probes.stacking import shape_views
 
@@ -54,25 +54,22 @@ def save_png(path: Path, image: np.ndarray) -> None:
     atomic_write(path, lambda stream: Image.fromarray(image).save(stream, format="PNG"))
 
 
+@reports_user_errors("actgen")
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m actgen.envs.stacking.render_examples", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python scripts/stacking_render_examples.py", description=__doc__.splitlines()[0])
     parser.add_argument("--out", required=True, type=Path, help="directory for the PNG files (created if needed)")
     parser.add_argument("--seed", type=int, default=0, help="the episode's seed and the dataset's (default 0)")
     parser.add_argument("--size", type=int, default=256, help="side of the episode renders, pixels (default 256)")
     parser.add_argument("--views", type=int, default=8, help="dataset views per shape (default 8)")
     args = parser.parse_args(argv)
-    try:
-        out = ensure_writable_dir(args.out)
-        frames, obs = episode_frames(args.seed, args.size)
-        save_png(out / "episode.png", grid(frames, GRID_COLUMNS))
-        zoomed = np.concatenate(list(obs), axis=1).repeat(OBSERVATION_ZOOM, axis=0).repeat(OBSERVATION_ZOOM, axis=1)
-        save_png(out / "observation.png", zoomed)
-        shapes = np.array([type_ids(name)[len(type_ids(name)) // 2] for name in TYPE_NAMES])
-        views = shape_views(shapes, image_size=84, views=args.views, seed=args.seed)
-        save_png(out / "dataset-views.png", grid([view.transpose(1, 2, 0) for row in views for view in row], args.views))
-    except UserError as error:
-        print(f"actgen: error: {error}", file=sys.stderr)
-        return 2
+    out = ensure_writable_dir(args.out)
+    frames, obs = episode_frames(args.seed, args.size)
+    save_png(out / "episode.png", grid(frames, GRID_COLUMNS))
+    zoomed = np.concatenate(list(obs), axis=1).repeat(OBSERVATION_ZOOM, axis=0).repeat(OBSERVATION_ZOOM, axis=1)
+    save_png(out / "observation.png", zoomed)
+    shapes = np.array([type_ids(name)[len(type_ids(name)) // 2] for name in TYPE_NAMES])
+    views = shape_views(shapes, image_size=84, views=args.views, seed=args.seed)
+    save_png(out / "dataset-views.png", grid([view.transpose(1, 2, 0) for row in views for view in row], args.views))
     print(f"wrote episode.png, observation.png and dataset-views.png to {out}")
     return 0
 

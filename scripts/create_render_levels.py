@@ -1,4 +1,4 @@
-"""Save PNG pictures of the CREATE levels: `python -m actgen.envs.create.render_levels --out DIR`.
+"""Save PNG pictures of the CREATE levels: `python scripts/create_render_levels.py --out DIR`.
 
 For each level: `<level>.png`, the scene at the start of an episode, and `<level>-episode.png`,
 the frames of one episode in reading order (one per agent step), with the tools a scripted player
@@ -60,7 +60,7 @@ def save_png(path: Path, image: np.ndarray) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m actgen.envs.create.render_levels", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="python scripts/create_render_levels.py", description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True, help="directory for the PNG files (created if needed)")
     parser.add_argument("--size", type=int, default=252, help="pixels on a side (84 is the observation's size; default 252)")
     parser.add_argument("--seed", type=int, default=0, help="the episode seed (default 0)")
