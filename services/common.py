@@ -5,7 +5,6 @@ from __future__ import annotations
 import argparse
 import logging
 import signal
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Protocol
@@ -15,16 +14,13 @@ import torch
 
 from actgen.bus import schemas
 from actgen.bus.codec import Context
-from actgen.bus.node import Node
+from actgen.bus.node import Inbox, Node
 from actgen.bus.session import open_session
 from actgen.config import RunConfig
 from actgen.embedding.table import EmbeddingTable
-from actgen.errors import UserError
+from actgen.errors import reports_user_errors
+from actgen.ppo.weights import PolicyWeights
 from actgen.runs import RunDir
-
-
-USER_ERROR_STATUS = 2
-"""The exit status of a service stopped by a UserError: restarting it would not help."""
 
 
 class Service(Protocol):
@@ -44,26 +40,27 @@ def service_main(name: str, make: ServiceFactory, threads: Callable[[RunConfig],
     parser.add_argument("--bus-config", metavar="FILE", help="this process's zenoh json5 profile (deploy/zenoh/: its certificate, the router); replaces the run's bus settings")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format=f"%(asctime)s {name}/{args.instance} %(levelname)s %(message)s")
-    try:
-        run_dir = RunDir(args.run)
-        run = run_dir.read_config()
-        if args.connect:
-            run.bus.connect = args.connect
-        if args.bus_config:
-            run.bus.config_file = args.bus_config
-        torch.set_num_threads(threads(run))
-        with open_session(run.bus) as session:
-            node = Node(session, run_dir.run_id, name, args.instance)
-            node.stop_with("launcher", run.supervision.absence_grace_seconds)
-            for signum in (signal.SIGTERM, signal.SIGINT):
-                signal.signal(signum, lambda *_: node.request_stop())
-            try:
-                make(node, run, run_dir, args.instance).run()
-            finally:
-                node.close()
-    except UserError as error:
-        print(f"actgen {name}: error: {error}", file=sys.stderr)
-        return USER_ERROR_STATUS
+    return reports_user_errors(f"actgen {name}")(_serve)(name, make, threads, args)
+
+
+def _serve(name: str, make: ServiceFactory, threads: Callable[[RunConfig], int], args: argparse.Namespace) -> int:
+    """The service's process once its arguments are parsed: config, session, signals, loop."""
+    run_dir = RunDir(args.run)
+    run = run_dir.read_config()
+    if args.connect:
+        run.bus.connect = args.connect
+    if args.bus_config:
+        run.bus.config_file = args.bus_config
+    torch.set_num_threads(threads(run))
+    with open_session(run.bus) as session:
+        node = Node(session, run_dir.run_id, name, args.instance)
+        node.stop_with("launcher", run.supervision.absence_grace_seconds)
+        for signum in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(signum, lambda *_: node.request_stop())
+        try:
+            make(node, run, run_dir, args.instance).run()
+        finally:
+            node.close()
     return 0
 
 
@@ -73,10 +70,7 @@ def fetch_embeddings(node: Node, num_actions: int) -> EmbeddingTable | None:
 
     def fetch() -> EmbeddingTable | None:
         body = node.fetch_latest(node.keys.embeddings, schemas.EMBEDDINGS, context)
-        if body is None:
-            return None
-        return EmbeddingTable(ids=body["ids"], vectors=body["vectors"], split=body["split"], cluster=body["cluster"],
-                              method=body["method"], model_id=body["model_id"])
+        return None if body is None else EmbeddingTable.from_body(body)
 
     return node.wait_for(fetch, "embeddings")
 
@@ -106,14 +100,20 @@ class LearnerWeights:
         shapes and dtypes, the current incarnation and (if given) at least `current_version`."""
         return Context(model_id=self.model_id, tensor_shapes=self.tensor_shapes, current_version=current_version, incarnation=self.incarnation)
 
-    def fetch(self) -> dict | None:
+    def fetch(self) -> PolicyWeights | None:
         """The learner's latest weights from its queryable (None if it serves none yet); their
         incarnation becomes the current one."""
         body = self.node.fetch_latest(self.node.keys.weights, schemas.WEIGHTS, Context(model_id=self.model_id, tensor_shapes=self.tensor_shapes))
-        if body is not None:
-            self.incarnation = body["incarnation"]
-            self._learner.departed.clear()
-        return body
+        if body is None:
+            return None
+        weights = PolicyWeights.from_body(body)
+        self.incarnation = weights.incarnation
+        self._learner.departed.clear()
+        return weights
+
+    def published(self, inbox: Inbox, current_version: int | None = None) -> list[PolicyWeights]:
+        """The weights `inbox` has received that match `context(current_version)`, oldest first."""
+        return [PolicyWeights.from_body(body) for _, body in inbox.drain(self.context(current_version))]
 
     def learner_gone(self) -> bool:
         """Whether the learner's token went away and has not come back."""

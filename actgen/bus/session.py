@@ -16,6 +16,9 @@ import zenoh
 from actgen.config import BusConfig
 from actgen.errors import UserError
 
+Session = zenoh.Session
+"""A bus session, for annotations outside actgen.bus (which alone imports zenoh)."""
+
 
 def zenoh_config(bus: BusConfig) -> zenoh.Config:
     """The zenoh configuration a `BusConfig` describes."""

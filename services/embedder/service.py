@@ -21,11 +21,6 @@ METRICS_EVERY_SECONDS = 2.0
 (it follows the large embeddings message) and then no recorder or viewer would ever see it."""
 
 
-def embeddings_body(table: EmbeddingTable, env: str) -> dict:
-    return {"env": env, "method": table.method, "model_id": table.model_id, "ids": table.ids,
-            "vectors": table.vectors, "split": table.split, "cluster": table.cluster}
-
-
 class EmbedderService:
     def __init__(self, node: Node, run: RunConfig, run_dir: RunDir, instance: str):
         self.node, self.run_config, self.run_dir = node, run, run_dir
@@ -35,7 +30,7 @@ class EmbedderService:
         table = build_embeddings(self.run_config, get_suite(self.run_config.env), self.run_dir.path, progress=False)
         saved = self.run_dir.embeddings
         log.info("embeddings %s (model %s)", "built" if saved.stat().st_mtime >= started else f"loaded from {saved}", table.model_id)
-        payload = encode(schemas.EMBEDDINGS, embeddings_body(table, self.run_config.env))
+        payload = encode(schemas.EMBEDDINGS, table.to_body(self.run_config.env))
         server = self.node.serve_latest(self.node.keys.embeddings)
         server.update(payload)
         self.node.publisher(self.node.keys.embeddings, reliable=True).put(payload)

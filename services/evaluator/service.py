@@ -13,6 +13,7 @@ from actgen.bus.node import POLL_SECONDS, Node
 from actgen.config import RunConfig
 from actgen.envs.suite import get_suite
 from actgen.policy.evaluate import EvalResult, SplitEvaluator
+from actgen.ppo.weights import PolicyWeights
 from actgen.runs import RunDir
 from actgen.splits import SPLIT_NAMES
 from services.common import LearnerWeights, fetch_embeddings
@@ -29,7 +30,7 @@ class EvaluatorService:
         run, node = self.run_config, self.node
         # Subscribed before anything else, so that no version due for validation (version 0
         # included) is published before this evaluator listens.
-        weights = node.inbox(node.keys.weights, schemas.WEIGHTS, capacity=256)
+        inbox = node.inbox(node.keys.weights, schemas.WEIGHTS, capacity=256)
         table = fetch_embeddings(node, get_suite(run.env).num_actions)
         if table is None:
             return
@@ -42,28 +43,27 @@ class EvaluatorService:
         while not node.check_stop():
             if self.learner.learner_restarted() and (latest := self.learner.fetch()) is not None:
                 due.append(latest)
-            for _, body in weights.drain(self.learner.context()):
-                due.append(body)
-            due = [body for body in due if body["final"] or body["version"] % run.evaluator.every_versions == 0]
+            due += self.learner.published(inbox)
+            due = [weights for weights in due if weights.final or weights.version % run.evaluator.every_versions == 0]
             if not due:
                 node.publish_new_rejections(self.evaluated)
                 time.sleep(POLL_SECONDS * 10)
                 continue
-            body = due.pop(0)
-            if body["version"] > self.evaluated:
-                self._validate(body)
-            if body["final"]:
-                self._final(body["env_steps"])
+            weights = due.pop(0)
+            if weights.version > self.evaluated:
+                self._validate(weights)
+            if weights.final:
+                self._final(weights.env_steps)
                 return
 
-    def _validate(self, weights: dict) -> None:
-        result = self.evaluate(weights["tensors"], "val", self.run_config.evaluator.val_episodes)
-        self.evaluated = weights["version"]
-        self._publish("val", "validation", weights["version"], result)
+    def _validate(self, weights: PolicyWeights) -> None:
+        result = self.evaluate(weights.tensors, "val", self.run_config.evaluator.val_episodes)
+        self.evaluated = weights.version
+        self._publish("val", "validation", weights.version, result)
         if self.best is None or result.score > self.best[0]:
-            tensors = {name: np.array(array) for name, array in weights["tensors"].items()}
-            self.best = (result.score, weights["version"], tensors)
-            self.run_dir.save_best_weights(weights["version"], tensors, result.score)
+            tensors = {name: np.array(array) for name, array in weights.tensors.items()}
+            self.best = (result.score, weights.version, tensors)
+            self.run_dir.save_best_weights(weights.version, tensors, result.score)
 
     def _final(self, env_steps: int) -> None:
         _, version, tensors = self.best
