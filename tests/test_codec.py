@@ -239,6 +239,19 @@ def test_a_stop_choice_is_valid_only_where_the_env_has_one(bodies):
     assert reason(payload(bodies, "actgen.rollout", choice=choice), "actgen.rollout", Context(stop_choice=True)) == "unknown_action"
 
 
+def test_a_rollout_may_hold_only_training_actions_in_sets_of_the_runs_size(bodies):
+    """A misconfigured or foreign actor must not train the policy on validation or test actions."""
+    rollout = bodies["actgen.rollout"]
+    data = payload(bodies, "actgen.rollout")
+    num_actions = int(rollout["set_table"].max()) + 2
+    allowed = np.ones(num_actions, dtype=bool)
+    set_size = rollout["set_table"].shape[1]
+    assert decode(data, schemas.ROLLOUT, Context(allowed_actions=allowed, set_size=set_size))["set_table"].shape[1] == set_size
+    allowed[rollout["set_table"][-1, -1]] = False
+    assert reason(data, "actgen.rollout", Context(allowed_actions=allowed)) == "untrained_action"
+    assert reason(data, "actgen.rollout", Context(set_size=set_size + 1)) == "wrong_set_size"
+
+
 def test_action_parameters_must_have_the_envs_length(bodies):
     rollout = bodies["actgen.rollout"]
     params = np.zeros((*rollout["choice"].shape, 2), np.float32)

@@ -302,7 +302,7 @@ def live_run(smoke, tmp_path_factory) -> dict[str, Any]:
         try:
             seen["versions_before_bad_rollouts"] = live.learner_version()
             send_bad_rollouts(node, run, run_dir, current=live.learner_version())
-            for name in ("rejected/malformed", "rejected/future_version", "rejected/unknown_action", "dropped/stale"):
+            for name in ("rejected/malformed", "rejected/future_version", "rejected/unknown_action", "rejected/untrained_action", "dropped/stale"):
                 wait_until(lambda name=name: live.learner_value(name) >= 1, name)
             seen["learner_after_bad_rollouts"] = dict(live.learner_seen[-1]["values"])
             wait_until(lambda: live.learner_version() >= seen["versions_before_bad_rollouts"] + 3, "updates after the bad rollouts")
@@ -337,7 +337,7 @@ def streams_used(run_dir: Path) -> set[str]:
 def send_bad_rollouts(node: Node, run: RunConfig, run_dir: Path, current: int) -> None:
     """Real rollouts of the run's envs and embeddings that the learner must not train on: one stale
     (version 0), one from the future, one choosing one past its set (grid-world sets have no stop),
-    and a payload that is not a message."""
+    one whose set holds a test action, and a payload that is not a message."""
     table = EmbeddingTable.load(RunDir(run_dir).embeddings)
     actor = Actor(run, table, "intruder")
     publisher = node.publisher(node.keys.rollouts("intruder"), reliable=True)
@@ -347,7 +347,10 @@ def send_bad_rollouts(node: Node, run: RunConfig, run_dir: Path, current: int) -
     body = rollout.to_body()
     past_the_set = body["choice"].copy()
     past_the_set[0, 0] = body["set_table"].shape[1]
-    for bad in ({"version": 0}, {"version": current + 1000}, {"version": current, "choice": past_the_set}):
+    with_a_test_action = body["set_table"].copy()
+    with_a_test_action[0, 0] = table.splits.test[0]
+    for bad in ({"version": 0}, {"version": current + 1000}, {"version": current, "choice": past_the_set},
+                {"version": current, "set_table": with_a_test_action}):
         publisher.put(encode(schemas.ROLLOUT, {**body, **bad}))
     publisher.put(b"\x92 not a rollout")
 
@@ -369,6 +372,7 @@ def test_stale_rollouts_are_dropped_and_counted(live_run):
 def test_bad_rollouts_are_rejected_by_reason_and_the_learner_carries_on(live_run):
     values = live_run["learner_after_bad_rollouts"]
     assert values["rejected/malformed"] >= 1 and values["rejected/future_version"] >= 1 and values["rejected/unknown_action"] >= 1
+    assert values["rejected/untrained_action"] >= 1
     assert live_run["checkpoint"]["version"] >= live_run["versions_before_bad_rollouts"] + 3
 
 

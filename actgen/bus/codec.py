@@ -52,6 +52,11 @@ class Context:
     """The learner start whose weights and rollouts are current (a restart gets a new one)."""
     rollout_shape: tuple[int, int] | None = None
     """(steps, envs) of every rollout: anything else is a partial rollout."""
+    set_size: int | None = None
+    """Actions in every available set of a rollout (the run's training set size)."""
+    allowed_actions: np.ndarray | None = None
+    """bool [num_actions]: the actions a rollout's sets may hold (the training split's), so that a
+    misconfigured or foreign actor cannot train the policy on validation or test actions."""
     stop_choice: bool | None = None
     """Whether a choice one past the set (stop) is valid; None: allowed, not checked."""
     param_dim: int | None = None

@@ -114,8 +114,12 @@ def _check_rollout(body: dict[str, Any], context: Context) -> None:
     if context.rollout_shape is not None and body["choice"].shape != context.rollout_shape:
         raise Rejected("partial_rollout", f"{list(body['choice'].shape)} steps x envs, rollouts here are {list(context.rollout_shape)}")
     _check_ids("set_table", body["set_table"], context)
+    if context.allowed_actions is not None and not context.allowed_actions[body["set_table"]].all():
+        raise Rejected("untrained_action", "a set holds actions outside the training split")
     _check_observations(body, context, "obs", "last_obs", "truncated_obs")
     sets, set_size = body["set_table"].shape
+    if context.set_size is not None and set_size != context.set_size:
+        raise Rejected("wrong_set_size", f"sets of {set_size} actions, this run trains with sets of {context.set_size}")
     if body["set_index"].size and body["set_index"].max() >= sets:
         raise Rejected("out_of_range", "set_index points past set_table")
     choices = set_size if context.stop_choice is False else set_size + 1

@@ -42,6 +42,8 @@ class LearnerService:
         if table is None:
             return
         self.spec = suite.spec(self.run_config)
+        self.training_actions = np.zeros(suite.num_actions, dtype=bool)
+        self.training_actions[table.splits.train] = True
         policy = make_policy(self.run_config, self.spec, table.dim)
         self.learner = PPOLearner(policy, torch.from_numpy(policy_embeddings(self.run_config, table)), self.run_config, resolve_device(self.run_config.ppo.device))
         if self.checkpoint.exists():
@@ -102,6 +104,8 @@ class LearnerService:
             model_id=self.model_id,
             incarnation=self.incarnation,
             rollout_shape=(self.run_config.ppo.rollout_steps, self.run_config.actor.envs_per_actor),
+            set_size=self.spec.set_size,
+            allowed_actions=self.training_actions,
             stop_choice=self.spec.head.stop_choice,
             param_dim=self.spec.head.param_dim,
         )
