@@ -145,12 +145,19 @@ class UtilityPolicy(nn.Module):
 
     def forward(self, obs: torch.Tensor, action_sets: torch.Tensor, keys: torch.Tensor) -> PolicyOutput:
         """Utilities of `action_sets` [B, K] (global ids indexing `keys`) in states `obs` [B, ...]."""
-        x = self.prepare(obs)
+        return self.forward_prepared(self.prepare(obs), action_sets, keys)
+
+    def forward_prepared(self, x: torch.Tensor, action_sets: torch.Tensor, keys: torch.Tensor) -> PolicyOutput:
+        """`forward` of observations already `prepare`d, which depends on no weight: the PPO update
+        prepares its whole batch once, not once per minibatch and epoch."""
         state = self.actor_body(x)
-        hidden = torch.relu(self.utility_state(state).unsqueeze(1) + keys[action_sets])
-        logits = self.utility_out(hidden).squeeze(-1)
-        if self.head.stop_choice:
-            logits = torch.cat([logits, self.stop_head(state)], dim=1)
+        return self.outputs(x, state, self.utility_out(utility_hidden(self.utility_state(state), keys, action_sets)).squeeze(-1))
+
+    def outputs(self, x: torch.Tensor, state: torch.Tensor, utilities: torch.Tensor) -> PolicyOutput:
+        """The outputs for prepared observations `x` [B, ...], their encoding `state` [B, hidden]
+        and the set's utilities [B, K]: the stop logit appended, the critic's value, the parameters'
+        distribution."""
+        logits = torch.cat([utilities, self.stop_head(state)], dim=1) if self.head.stop_choice else utilities
         value = self.critic_head(self.critic_body(x)).squeeze(-1)
         params = None
         if self.head.param_dim:
@@ -160,6 +167,19 @@ class UtilityPolicy(nn.Module):
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
         return self.critic_head(self.critic_body(self.prepare(obs))).squeeze(-1)
+
+
+def utility_hidden(state_part: torch.Tensor, keys: torch.Tensor, action_sets: torch.Tensor) -> torch.Tensor:
+    """ReLU(state_part + keys[action_sets]) [B, K, hidden], for `state_part` [B, hidden].
+
+    The one [B, K, hidden] tensor of the utility head's forward is made once and added to and
+    rectified in place; the gather is an embedding lookup, whose backward sums the gradient of
+    each action's rows in order (where `keys[action_sets]` backs up through index_put). On one
+    thread the values and gradients are bit-identical to torch.relu(state_part.unsqueeze(1) +
+    keys[action_sets]), in about 60% of its time (docs/gridworld.md); on more threads index_put
+    sums in no fixed order, the lookup in the same order as on one.
+    """
+    return nn.functional.embedding(action_sets, keys).add_(state_part.unsqueeze(1)).relu_()
 
 
 def log_prob_and_entropy(output: PolicyOutput, choice: torch.Tensor, params: torch.Tensor, continuous_entropy_coef: float) -> tuple[torch.Tensor, torch.Tensor]:

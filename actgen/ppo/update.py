@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
 from torch import nn
 
 from actgen.config import PPOConfig
-from actgen.policy.utility import UtilityPolicy, log_prob_and_entropy
+from actgen.policy.utility import PolicyOutput, UtilityPolicy, log_prob_and_entropy
 
 
 @dataclass
@@ -39,9 +40,32 @@ def linear_lr(config: PPOConfig, env_steps: int) -> float:
     return config.lr * (1.0 - (1.0 - config.lr_final_fraction) * progress)
 
 
+@dataclass(frozen=True)
+class UpdatePath:
+    """How an update turns its batch into policy outputs: `prepare` once per update, then
+    `forward` per minibatch on the prepared inputs' rows."""
+
+    prepare: Callable[[UtilityPolicy, torch.Tensor], torch.Tensor]
+    """(policy, observations [B, ...]) -> inputs [B, ...]"""
+    forward: Callable[[UtilityPolicy, torch.Tensor, torch.Tensor, torch.Tensor], PolicyOutput]
+    """(policy, inputs, action sets, action keys) -> outputs"""
+
+
+PREPARED_ONCE = UpdatePath(
+    prepare=lambda policy, obs: policy.prepare(obs),
+    forward=lambda policy, inputs, action_sets, keys: policy.forward_prepared(inputs, action_sets, keys),
+)
+"""The observations one-hot encoded and normalised once per update (bit-identical to doing it
+per minibatch: the normaliser changes only after the update, and works element by element)."""
+
+
 def ppo_losses(policy: UtilityPolicy, embeddings: torch.Tensor, batch: Batch, config: PPOConfig, param_entropy_coef: float) -> dict[str, torch.Tensor]:
     """The loss terms of one minibatch, and the diagnostics of the ratio."""
-    output = policy(batch.obs, batch.action_sets, policy.action_keys(embeddings))
+    return ppo_terms(policy(batch.obs, batch.action_sets, policy.action_keys(embeddings)), batch, config, param_entropy_coef)
+
+
+def ppo_terms(output: PolicyOutput, batch: Batch, config: PPOConfig, param_entropy_coef: float) -> dict[str, torch.Tensor]:
+    """The loss terms of the policy's `output` on a minibatch, and the diagnostics of the ratio."""
     log_prob, entropy = log_prob_and_entropy(output, batch.choice, batch.params, param_entropy_coef)
     log_ratio = log_prob - batch.logp
     ratio = log_ratio.exp()
@@ -65,16 +89,21 @@ def ppo_losses(policy: UtilityPolicy, embeddings: torch.Tensor, batch: Batch, co
 
 
 def ppo_update(policy: UtilityPolicy, embeddings: torch.Tensor, optimizer: torch.optim.Optimizer, batch: Batch,
-               config: PPOConfig, param_entropy_coef: float, generator: torch.Generator) -> dict[str, float]:
+               config: PPOConfig, param_entropy_coef: float, generator: torch.Generator, path: UpdatePath = PREPARED_ONCE) -> dict[str, float]:
     """`config.epochs` passes over `batch` in `config.minibatches` shuffled minibatches."""
     if config.normalize_advantages:
         batch.advantages = (batch.advantages - batch.advantages.mean()) / (batch.advantages.std() + 1e-8)
+    with torch.no_grad():
+        inputs = path.prepare(policy, batch.obs)
     sums: dict[str, float] = {}
     steps = 0
     for _ in range(config.epochs):
         order = torch.randperm(len(batch), generator=generator).to(batch.choice.device)
         for index in order.chunk(config.minibatches):
-            terms = ppo_losses(policy, embeddings, batch.subset(index), config, param_entropy_coef)
+            minibatch = batch.subset(index)
+            # The keys depend on the weights, which every minibatch's step changes.
+            output = path.forward(policy, inputs[index], minibatch.action_sets, policy.action_keys(embeddings))
+            terms = ppo_terms(output, minibatch, config, param_entropy_coef)
             optimizer.zero_grad(set_to_none=True)
             terms["loss"].backward()
             nn.utils.clip_grad_norm_(policy.parameters(), config.max_grad_norm)

@@ -1,0 +1,109 @@
+"""The PPO update of actgen/ppo/update.py (observations prepared once per update, the utility
+head's [B, K, hidden] tensor made once) against the plain one of actgen/ppo/reference.py on a
+fixed batch of real grid-world rollouts: the same losses and gradients, bit for bit on one thread
+(what the learner runs on) and to float tolerance on two."""
+
+from __future__ import annotations
+
+import contextlib
+import copy
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from actgen.ppo.learner import PPOLearner
+from actgen.ppo.reference import PLAIN
+from actgen.ppo.update import PREPARED_ONCE, Batch, UpdatePath, ppo_terms, ppo_update
+from rl_helpers import Actor, ground_truth_table, policy_for, smoke_config
+
+
+@pytest.fixture(scope="module")
+def run():
+    return smoke_config("ppo.rollout_steps=32")
+
+
+@pytest.fixture(scope="module")
+def trained(run) -> tuple[PPOLearner, Batch]:
+    """A learner after one update (so that the observation normaliser holds statistics) and a
+    batch of fresh rollouts of both actors."""
+    table = ground_truth_table(run)
+    learner = PPOLearner(policy_for(run, table), torch.from_numpy(np.array(table.vectors)), run, torch.device("cpu"))
+    actors = [Actor(run, table, f"actor-{index}", seed=index) for index in range(2)]
+    for actor in actors:
+        learner.offer(actor.collect()[0])
+    learner.update()
+    rollouts = []
+    for actor in actors:
+        actor.agent.load_weights(learner.weights())
+        rollouts.append(actor.collect(learner.version)[0])
+    return learner, learner._batch(rollouts)
+
+
+@contextlib.contextmanager
+def torch_threads(count: int):
+    before = torch.get_num_threads()
+    torch.set_num_threads(count)
+    try:
+        yield count
+    finally:
+        torch.set_num_threads(before)
+
+
+@pytest.fixture(params=[1, 2], ids=["1-thread", "2-threads"])
+def threads(request):
+    with torch_threads(request.param) as count:
+        yield count
+
+
+def losses_and_gradients(learner: PPOLearner, batch: Batch, path: UpdatePath) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor]]:
+    """The loss terms of `path` on the batch's first half, and the gradients of its loss."""
+    policy = copy.deepcopy(learner.policy)
+    index = torch.arange(len(batch) // 2)
+    minibatch = batch.subset(index)
+    inputs = path.prepare(policy, batch.obs)[index]
+    output = path.forward(policy, inputs, minibatch.action_sets, policy.action_keys(learner.embeddings))
+    terms = ppo_terms(output, minibatch, learner.config, learner.run.policy.param_entropy_coef)
+    terms["loss"].backward()
+    return {name: value.detach() for name, value in terms.items()}, {name: p.grad for name, p in policy.named_parameters()}
+
+
+def assert_same(first: dict[str, torch.Tensor], second: dict[str, torch.Tensor], exact: bool) -> None:
+    assert first.keys() == second.keys()
+    for name in first:
+        if exact:
+            assert torch.equal(first[name], second[name]), name
+        else:
+            torch.testing.assert_close(first[name], second[name], rtol=1e-5, atol=1e-7, msg=name)
+
+
+def test_the_batch_exercises_the_utility_head(trained):
+    learner, batch = trained
+    assert learner.policy.onehot_codes and learner.policy.normalize_observations
+    assert batch.action_sets.shape[1] == learner.run.sampling.set_size
+    assert float(learner.policy.obs_norm.var.min()) != 1.0
+
+
+def test_losses_and_gradients_match_the_plain_update(trained, threads):
+    learner, batch = trained
+    plain_terms, plain_gradients = losses_and_gradients(learner, batch, PLAIN)
+    terms, gradients = losses_and_gradients(learner, batch, PREPARED_ONCE)
+    assert all(gradient is not None and gradient.abs().sum() > 0 for gradient in gradients.values())
+    assert_same(plain_terms, terms, exact=threads == 1)
+    assert_same(plain_gradients, gradients, exact=threads == 1)
+
+
+def test_a_whole_update_on_one_thread_is_bit_identical_to_the_plain_one(trained):
+    learner, batch = trained
+    results = []
+    for path in (PLAIN, PREPARED_ONCE):
+        policy = copy.deepcopy(learner.policy)
+        optimizer = torch.optim.Adam(policy.parameters(), lr=learner.config.lr, eps=learner.config.adam_eps)
+        with torch_threads(1):
+            stats = ppo_update(policy, learner.embeddings, optimizer, dataclasses.replace(batch), learner.config,
+                               learner.run.policy.param_entropy_coef, torch.Generator().manual_seed(0), path)
+        results.append((stats, policy.state_dict()))
+    (plain_stats, plain_weights), (stats, weights) = results
+    assert stats == plain_stats
+    assert_same(plain_weights, weights, exact=True)
