@@ -154,6 +154,9 @@ class BusConfig(Section):
     connect: list[str] = []
     multicast_scouting: bool = False
     lease_ms: int = 10_000
+    max_message_mib: PositiveFloat | None = None
+    """The largest message a session takes in, refused by zenoh's transport before it is assembled
+    (None: the largest that any schema allows, with room for its envelope). Applies to config files too."""
     config_file: str | None = None
     """A zenoh json5 config file (multi-host profiles in deploy/zenoh/); replaces the fields above."""
 

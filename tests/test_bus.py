@@ -5,6 +5,7 @@ expressions."""
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable, Iterator
 from contextlib import ExitStack, contextmanager
@@ -18,7 +19,7 @@ from actgen.bus import schemas
 from actgen.bus.codec import Context, encode
 from actgen.bus.keys import Keys
 from actgen.bus.node import Node
-from actgen.bus.session import effective_settings, open_session, zenoh_config
+from actgen.bus.session import ENVELOPE_BYTES, effective_settings, open_session, zenoh_config
 from actgen.config import BusConfig
 from actgen.errors import UserError
 from actgen.ppo.weights import PolicyWeights
@@ -188,6 +189,27 @@ def test_a_raw_inbox_gives_every_payload_as_it_came_undecoded(endpoint):
         assert received == [(actor.keys.frames("actor-0"), payload) for payload in payloads]
         assert recorder.rejections.total() == 0
         inbox.close()
+
+
+def test_the_transport_refuses_a_message_over_its_limit_and_the_next_one_arrives_within_a_second(endpoint):
+    """zenoh drops a reassembled message over `bus.max_message_mib` before it is assembled; what
+    the sender publishes next still arrives. By default the limit is the largest schema's."""
+    assert json.loads(zenoh_config(BusConfig()).get_json("transport/link/rx/max_message_size")) == max(s.max_bytes for s in schemas.ALL) + ENVELOPE_BYTES
+    limited = BusConfig(connect=[endpoint], max_message_mib=0.5)
+    with open_session(limited) as session, node(endpoint, "actor", "actor-0") as actor:
+        receiver = Node(session, RUN_ID, "recorder", "0")
+        inbox = receiver.raw_inbox(receiver.keys.everything, capacity=16)
+        publisher = actor.publisher(actor.keys.frames("actor-0"), reliable=True)
+        eventually(lambda: publisher.matching_status.matching, "the subscription at the publisher")
+        publisher.put(bytes(1024 * 1024))
+        publisher.put(b"next")
+        sent = time.monotonic()
+        received: list = []
+        while not received and time.monotonic() - sent < 1.0:
+            received += list(inbox.arrivals())
+            time.sleep(0.01)
+        assert [payload for _, payload in received] == [b"next"]
+        receiver.close()
 
 
 def test_an_inbox_counts_and_drops_what_it_rejects_and_keeps_the_rest(endpoint):
