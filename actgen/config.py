@@ -8,13 +8,14 @@ overrides any single field (`--set ppo.lr=3e-4`). The resolved configuration is 
 
 from __future__ import annotations
 
+import difflib
 import json
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
-from pydantic import Field, NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt, ValidationError, create_model, model_validator
+from pydantic import BaseModel, Field, NonNegativeFloat, NonNegativeInt, PositiveFloat, PositiveInt, ValidationError, create_model, model_validator
 
 from actgen.envs.registry import ENVS
 from actgen.errors import UserError
@@ -22,45 +23,48 @@ from actgen.section import Section
 
 PRESETS = ("smoke", "local", "paper")
 
+Fraction = Annotated[float, Field(ge=0, le=1)]
+"""A float from 0 to 1, both included."""
+
 
 class EmbeddingConfig(Section):
     """The action embedder (paper §3.2; reference §1)."""
 
     method: Literal["hvae", "vae", "ground_truth"] = "hvae"
-    action_dim: int = 16
+    action_dim: PositiveInt = 16
     """Size of the action latent c (the embedding the policy sees)."""
-    instance_dim: int = 16
+    instance_dim: PositiveInt = 16
     """Size of the per-sample latent z."""
-    encoder_dim: int = 64
+    encoder_dim: PositiveInt = 64
     """Hidden size of the bidirectional LSTM trajectory encoder."""
-    hidden_dim: int = 64
+    hidden_dim: PositiveInt = 64
     """Width of the instance networks and the decoder."""
-    statistic_dim: int = 128
+    statistic_dim: PositiveInt = 128
     """Width of the statistic network q(c | D)."""
-    epochs: int = 10_000
-    batch_actions: int = 128
-    samples_per_action: int = 672
+    epochs: PositiveInt = 10_000
+    batch_actions: PositiveInt = 128
+    samples_per_action: PositiveInt = 672
     """Samples S drawn (without replacement) from an action's dataset per training item."""
-    lr: float = 1e-3
-    grad_clamp: float = 0.5
+    lr: PositiveFloat = 1e-3
+    grad_clamp: PositiveFloat = 0.5
     """Gradients are clamped elementwise to [-grad_clamp, grad_clamp]."""
-    ema_decay: float = 0.0
+    ema_decay: Annotated[float, Field(ge=0, lt=1)] = 0.0
     """The embeddings come from an exponential moving average of the weights, updated every
     batch with this decay (0: from the last weights); it smooths out the last batches' noise."""
-    checkpoint_every: int = 100
+    checkpoint_every: PositiveInt = 100
     """Epochs between checkpoints of the embedder's training (it resumes from the last one)."""
-    clusters: int = 10
+    clusters: PositiveInt = 10
     """k of the equal-size k-means over the training embeddings."""
     device: str = "auto"
-    torch_threads: int = 2
+    torch_threads: PositiveInt = 2
 
 
 class PolicyConfig(Section):
     """The utility policy (paper Eq. 2; reference §3)."""
 
-    hidden_dim: int = 64
-    action_proj_dim: int = 64
-    param_entropy_coef: float = 0.1
+    hidden_dim: PositiveInt = 64
+    action_proj_dim: PositiveInt = 64
+    param_entropy_coef: NonNegativeFloat = 0.1
     """Weight of the continuous parameters' entropy within the policy's entropy (reference §3.3)."""
     standardize_embeddings: bool = True
     """Give the policy embeddings shifted and scaled to zero mean and unit variance per dimension,
@@ -74,26 +78,26 @@ class PolicyConfig(Section):
 class PPOConfig(Section):
     """PPO and its schedule (reference §4)."""
 
-    lr: float = 1e-3
-    adam_eps: float = 1e-5
-    lr_final_fraction: float = 0.1
+    lr: PositiveFloat = 1e-3
+    adam_eps: PositiveFloat = 1e-5
+    lr_final_fraction: Fraction = 0.1
     """The learning rate decays linearly to lr * lr_final_fraction over lr_env_steps."""
-    lr_env_steps: int = 40_000_000
-    total_env_steps: int = 40_000_000
-    rollout_steps: int = 512
-    gamma: float = 0.99
-    gae_lambda: float = 0.95
+    lr_env_steps: PositiveInt = 40_000_000
+    total_env_steps: PositiveInt = 40_000_000
+    rollout_steps: PositiveInt = 512
+    gamma: Fraction = 0.99
+    gae_lambda: Fraction = 0.95
     bootstrap_truncation: bool = True
     """Where the time limit truncates an episode, its return is completed with the critic's value of
     the last observation. False ends the return there, as a termination does (the reference's
     `use_proper_time_limits` False): running out of time then earns nothing."""
-    clip: float = 0.1
-    value_clip: float = 0.1
-    epochs: int = 4
-    minibatches: int = 4
-    value_coef: float = 0.5
-    entropy_coef: float = 0.05
-    max_grad_norm: float = 0.5
+    clip: PositiveFloat = 0.1
+    value_clip: PositiveFloat = 0.1
+    epochs: PositiveInt = 4
+    minibatches: PositiveInt = 4
+    value_coef: NonNegativeFloat = 0.5
+    entropy_coef: NonNegativeFloat = 0.05
+    max_grad_norm: PositiveFloat = 0.5
     normalize_advantages: bool = True
     normalize_observations: bool = True
     normalize_rewards: bool = True
@@ -104,48 +108,48 @@ class SamplingConfig(Section):
     """Which actions are available in each training episode (paper Eq. 6-7)."""
 
     mode: Literal["clusters", "uniform", "fixed"] = "clusters"
-    set_size: int = 50
-    eval_set_size: int = 50
-    cluster_fraction: float = 0.5
+    set_size: PositiveInt = 50
+    eval_set_size: PositiveInt = 50
+    cluster_fraction: Annotated[float, Field(gt=0, le=1)] = 0.5
     """Fraction of the k clusters an episode's set is drawn from."""
 
 
 class ActorConfig(Section):
-    actors: int = 2
-    envs_per_actor: int = 16
-    frame_every: int = 256
+    actors: PositiveInt = 2
+    envs_per_actor: PositiveInt = 16
+    frame_every: NonNegativeInt = 256
     """Steps of env 0 between rendered frames sent to the viewer (0: none)."""
-    rollouts_per_version: int = 2
+    rollouts_per_version: PositiveInt = 2
     """An actor collects at most this many rollouts with one weights version, then waits for newer
     weights: collection overlaps the learner's update without running ahead into rollouts the
     learner would drop as stale (sync mode: one)."""
     weights_refetch_seconds: PositiveFloat = 2.0
     """After this long without newer weights, an actor asks the learner's queryable for its
     latest ones, so that a publication it missed (crowded out of its inbox) cannot stall the run."""
-    torch_threads: int = 1
+    torch_threads: PositiveInt = 1
 
 
 class LearnerConfig(Section):
-    max_policy_lag: int = 2
+    max_policy_lag: NonNegativeInt = 2
     """Rollouts collected with weights more than this many versions old are dropped."""
-    checkpoint_every: int = 10
+    checkpoint_every: PositiveInt = 10
     """Versions between checkpoints."""
-    rollouts_per_update: int = 0
+    rollouts_per_update: NonNegativeInt = 0
     """Rollouts in one PPO batch (0: one per live actor, at most `actor.actors`)."""
     sync: bool = False
     """Wait for a rollout of the current version from every live actor: no policy lag."""
-    torch_threads: int = 1
+    torch_threads: PositiveInt = 1
 
 
 class EvaluatorConfig(Section):
-    every_versions: int = 25
+    every_versions: PositiveInt = 25
     """Versions between validation runs (the best validated version is the one tested)."""
-    val_episodes: int = 640
-    final_episodes: int = 5_000
+    val_episodes: PositiveInt = 640
+    final_episodes: PositiveInt = 5_000
     """Episodes of the final evaluation, on each of test, validation and train."""
-    envs: int = 32
+    envs: PositiveInt = 32
     deterministic: bool = False
-    torch_threads: int = 1
+    torch_threads: PositiveInt = 1
 
 
 class BusConfig(Section):
@@ -153,7 +157,7 @@ class BusConfig(Section):
     listen: list[str] = ["tcp/127.0.0.1:0"]
     connect: list[str] = []
     multicast_scouting: bool = False
-    lease_ms: int = 10_000
+    lease_ms: PositiveInt = 10_000
     config_file: str | None = None
     """A zenoh json5 config file (multi-host profiles in deploy/zenoh/); replaces the fields above."""
 
@@ -208,7 +212,8 @@ class RunSettings(Section):
     env: str
     """One of `actgen.envs.registry.ENVS`; the run's config holds that env's section only."""
     preset: str
-    seed: int = 1
+    seed: NonNegativeInt = 1
+    """Seeds every random generator of the run (numpy takes no negative seeds)."""
 
     embedding: EmbeddingConfig = EmbeddingConfig()
     policy: PolicyConfig = PolicyConfig()
@@ -322,7 +327,32 @@ def _validate(values: dict[str, Any], origin: str) -> RunConfig:
     try:
         return RunConfig.model_validate(values)
     except ValidationError as error:
-        first = error.errors()[0]
-        where = ".".join(str(part) for part in first["loc"])
-        message = first["msg"].removeprefix("Value error, ")
-        raise UserError(f"bad config ({origin}): {where + ': ' if where else ''}{message}") from None
+        raise UserError(f"bad config ({origin}): {_describe(error.errors()[0])}") from None
+
+
+def _describe(error: dict[str, Any]) -> str:
+    """One pydantic error as `where: what` (what was given, or the key it looks like a typo of)."""
+    where = ".".join(str(part) for part in error["loc"])
+    if error["type"] == "extra_forbidden":
+        return f"unknown key {where}{_did_you_mean(error['loc'])}"
+    message = error["msg"].removeprefix("Value error, ")
+    given = f" (got {error['input']!r})" if error["type"] not in ("value_error", "missing") else ""
+    return f"{where + ': ' if where else ''}{message}{given}"
+
+
+def _did_you_mean(location: tuple[str | int, ...]) -> str:
+    """`; did you mean x.y?` for the known key closest to the unknown one at `location`, or ''."""
+    *parents, unknown = location
+    section: type[BaseModel] = RunConfig
+    for part in parents:
+        section = _section_type(section.model_fields[str(part)].annotation)
+    close = difflib.get_close_matches(str(unknown), list(section.model_fields), n=1)
+    return f"; did you mean {'.'.join([*map(str, parents), close[0]])}?" if close else ""
+
+
+def _section_type(annotation: Any) -> type[BaseModel]:
+    """The section class of a field annotated `SomeSection` or `SomeSection | None`."""
+    for candidate in (annotation, *get_args(annotation)):
+        if isinstance(candidate, type) and issubclass(candidate, BaseModel):
+            return candidate
+    raise TypeError(f"{annotation!r} is not a config section")

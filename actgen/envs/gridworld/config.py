@@ -2,7 +2,7 @@
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, PositiveInt
 
 from actgen.section import Section
 
@@ -24,7 +24,7 @@ class GridDatasetConfig(Section):
 class GridworldConfig(Section):
     split: Literal["reference", "random"] = "reference"
     """The paper's split of the actions (512 / 256 / 256), or a random one seeded by the run."""
-    max_steps: int = 50
+    max_steps: PositiveInt = 50
     """Primitive moves before the episode is truncated (10 macro-actions)."""
     encoding: Literal["onehot", "xy", "displacement", "moves"] = "onehot"
     """How the embedder sees a trajectory: two 80-way one-hots per state, raw (x, y), (x, y) less

@@ -2,7 +2,7 @@
 
 from typing import Literal
 
-from pydantic import Field
+from pydantic import Field, NonNegativeInt
 
 from actgen.section import Section
 
@@ -32,7 +32,7 @@ class StackingDatasetConfig(Section):
 
 
 class StackingConfig(Section):
-    split_seed: int = 0
+    split_seed: NonNegativeInt = 0
     """Seed of the split by scale; fixed across run seeds, so that every run is tested on the same shapes."""
     observation: Literal["image", "state"] = "image"
     """84 x 84 grayscale frames from the fixed camera, or the poses of the shapes on the table (cheap)."""
