@@ -288,6 +288,42 @@ def load_saved_config(path: str | Path) -> RunConfig:
     return _validate(values, str(path))
 
 
+OPERATIONAL_SECTIONS = ("bus", "record", "supervision")
+"""Sections that say how a run is carried out (its bus, its recording, its restarts), not what it
+computes: a run may resume with other values of them."""
+
+
+def setting_changes(saved: RunConfig, new: RunConfig) -> list[str]:
+    """`key: old -> new` (dotted keys) for every setting outside OPERATIONAL_SECTIONS that differs
+    between `saved` and `new`."""
+    old_values, new_values = _flatten(json.loads(saved.to_json())), _flatten(json.loads(new.to_json()))
+    keys = [key for key in {**old_values, **new_values} if key.split(".", 1)[0] not in OPERATIONAL_SECTIONS]
+    return [f"{key}: {_shown(old_values.get(key))} -> {_shown(new_values.get(key))}"
+            for key in keys if old_values.get(key) != new_values.get(key)]
+
+
+def config_summary(run: RunConfig) -> str:
+    """The resolved config in one line: env, preset, seed, then every setting that differs from
+    the paper's defaults (what the preset and the overrides changed)."""
+    defaults = _flatten(json.loads(RunConfig(env=run.env, preset=run.preset, seed=run.seed).to_json()))
+    changed = [f"{key}={_shown(value)}" for key, value in _flatten(json.loads(run.to_json())).items() if defaults.get(key) != value]
+    return f"{run.env} / {run.preset} / seed {run.seed}; settings other than the paper's: {', '.join(changed) or 'none'}"
+
+
+def _flatten(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    flat: dict[str, Any] = {}
+    for key, value in values.items():
+        if isinstance(value, dict):
+            flat.update(_flatten(value, f"{prefix}{key}."))
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat
+
+
+def _shown(value: Any) -> str:
+    return "(absent)" if value is None else json.dumps(value)
+
+
 def preset_names(env: str) -> list[str]:
     folder = resources.files("actgen.presets").joinpath(env)
     if not folder.is_dir():

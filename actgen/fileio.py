@@ -6,6 +6,7 @@ import io
 import json
 import os
 import tempfile
+import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any, BinaryIO
@@ -13,6 +14,20 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from actgen.errors import UserError
+
+NPZ_READ_ERRORS = (OSError, KeyError, ValueError, TypeError, EOFError, zipfile.BadZipFile)
+"""What numpy raises for a damaged .npz file (empty, truncated, not a zip, an array missing)."""
+
+def damaged_file(kind: str, path: str | os.PathLike, error: Exception, fix: str) -> str:
+    """The one-line message of a UserError for a file that cannot be read: which, what is wrong, what to do."""
+    return f"damaged {kind} {path}: {error or type(error).__name__} ({fix})"
+
+
+_UMASK = os.umask(0o022)
+os.umask(_UMASK)
+FILE_MODE = 0o666 & ~_UMASK
+"""The mode of the files written here: what `open` would give them (0644 under the usual umask);
+the temporary file they are written to starts as 0600."""
 
 
 def ensure_writable_dir(path: str | os.PathLike) -> Path:
@@ -36,6 +51,7 @@ def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], None]) -> 
     except OSError as error:
         raise UserError(f"cannot write {target}: {error.strerror or error}") from None
     try:
+        os.fchmod(handle, FILE_MODE)
         with os.fdopen(handle, "wb") as stream:
             write(stream)
             stream.flush()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -11,9 +12,13 @@ import numpy as np
 import safetensors.numpy
 from safetensors import safe_open
 
-from actgen.config import RunConfig, load_saved_config
+from actgen.config import RunConfig, config_summary, load_saved_config, setting_changes
 from actgen.errors import UserError
 from actgen.fileio import atomic_write_bytes, atomic_write_json, ensure_writable_dir
+
+
+MAX_CHANGES_SHOWN = 8
+"""Settings listed when a command is refused because they differ from the run's saved ones."""
 
 
 class RunDir:
@@ -133,11 +138,50 @@ class RunDir:
         """While a launcher runs: how to reach its bus (removed when it ends)."""
         return self.path / "launcher.json"
 
-    def prepare(self, config: RunConfig) -> RunDir:
-        """Create the directory (checking it is writable) and save the resolved config in it."""
+    def outputs(self) -> list[Path]:
+        """Everything a run writes here (the config included), which a restart removes."""
+        return [self.config, self.datasets_dir, self.splits, self.embeddings, self.embedding_quality, self.embedder_dir,
+                self.learner_checkpoint.parent, self.results, self.logs_dir, self.record_dir(), self.view]
+
+    def prepare(self, config: RunConfig, restart: bool = False, announce: bool = False) -> RunDir:
+        """Create the directory (checking it is writable) and save the resolved config in it.
+
+        A directory that holds a run with other settings (`actgen.config.setting_changes`) is
+        refused, with the settings that differ, so that a command never mixes two runs' outputs;
+        with `restart`, the old run's outputs are removed first and the run starts over. With
+        `announce`, the config is printed in one line, with where it was saved."""
         ensure_writable_dir(self.path)
+        if restart:
+            self._remove_outputs()
+        elif self.config.exists():
+            self._check_same_settings(config)
         atomic_write_bytes(self.config, config.to_json().encode() + b"\n")
+        if announce:
+            print(f"actgen: config {config_summary(config)}\nactgen: saved in {self.config.resolve()}", flush=True)
         return self
+
+    def _check_same_settings(self, config: RunConfig) -> None:
+        try:
+            changes = setting_changes(self.read_config(), config)
+        except UserError as error:
+            raise UserError(f"{error}; add --restart to start the run in {self.path} over") from None
+        if changes:
+            shown = "; ".join(changes[:MAX_CHANGES_SHOWN]) + (f"; and {len(changes) - MAX_CHANGES_SHOWN} more" if len(changes) > MAX_CHANGES_SHOWN else "")
+            raise UserError(f"{self.path} holds a run with other settings ({shown}): give the same settings to resume it, "
+                            f"another --run for a new run, or --restart to delete this run's outputs and start it over")
+
+    def _remove_outputs(self) -> None:
+        try:
+            self.read_launcher_address()
+        except UserError:
+            pass
+        else:
+            raise UserError(f"a launcher is running {self.path}: stop it before restarting the run")
+        for output in self.outputs():
+            if output.is_dir() and not output.is_symlink():
+                shutil.rmtree(output)
+            else:
+                output.unlink(missing_ok=True)
 
     def read_config(self) -> RunConfig:
         return load_saved_config(self.config)
@@ -175,6 +219,15 @@ class RunDir:
 
     def write_results(self, results: dict[str, Any]) -> None:
         atomic_write_json(self.results, results)
+
+    def results_stamp(self) -> tuple[int, int] | None:
+        """(inode, modification time) of results.json, None while there is none: a new stamp
+        means new results (each is written to a new file and renamed over the old one)."""
+        try:
+            status = self.results.stat()
+        except FileNotFoundError:
+            return None
+        return status.st_ino, status.st_mtime_ns
 
     def read_results(self) -> dict[str, Any]:
         try:

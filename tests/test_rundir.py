@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 import re
+import stat
 from pathlib import Path
 
 import numpy as np
@@ -136,3 +137,60 @@ def test_the_launcher_address_is_read_back_while_its_process_lives_and_gone_once
     assert not run.launcher.exists()
     with pytest.raises(UserError, match="no launcher is running"):
         run.read_launcher_address()
+
+
+def test_the_same_settings_resume_and_other_settings_are_refused_with_what_differs(tmp_path):
+    run = RunDir(tmp_path / "run").prepare(load_config("gridworld", "smoke"))
+    saved = run.config.read_bytes()
+    run.prepare(load_config("gridworld", "smoke"))  # the same command again: a resume
+    with pytest.raises(UserError) as refusal:
+        run.prepare(load_config("gridworld", "local"))
+    message = str(refusal.value)
+    assert "holds a run with other settings" in message and "--restart" in message and "\n" not in message
+    assert 'preset: "smoke" -> "local"' in message and "embedding.epochs: 4 -> 64" in message and "and 12 more" in message
+    assert run.config.read_bytes() == saved
+
+
+def test_how_a_run_is_carried_out_may_change_on_a_resume(tmp_path):
+    run = RunDir(tmp_path / "run").prepare(load_config("gridworld", "smoke"))
+    changed = load_config("gridworld", "smoke", ["record.rerun_url='rerun+http://127.0.0.1:9/proxy'", "supervision.max_restarts=1"])
+    assert run.prepare(changed).read_config() == changed
+
+
+def test_restart_removes_the_runs_outputs_only_and_saves_the_new_config(tmp_path):
+    run = RunDir(tmp_path / "run").prepare(load_config("gridworld", "smoke"))
+    run.write_results({"score": 1.0})
+    run.datasets("gridworld").mkdir(parents=True)
+    (run.datasets("gridworld") / "manifest.json").write_text("{}")
+    mine = run.path / "notes.txt"
+    mine.write_text("kept")
+    local = load_config("gridworld", "local")
+    run.prepare(local, restart=True)
+    assert run.read_config() == local and not run.results.exists() and not run.datasets_dir.exists()
+    assert mine.read_text() == "kept"
+
+
+def test_a_damaged_saved_config_is_refused_with_how_to_start_over(tmp_path):
+    run = RunDir(tmp_path / "run")
+    run.path.mkdir()
+    run.config.write_text("{ truncated")
+    with pytest.raises(UserError, match="cannot read config .*add --restart to start the run in .* over"):
+        run.prepare(load_config("gridworld", "smoke"))
+    assert run.prepare(load_config("gridworld", "smoke"), restart=True).read_config() == load_config("gridworld", "smoke")
+
+
+def test_files_are_written_readable_by_others_as_the_umask_allows(tmp_path):
+    run = RunDir(tmp_path / "run").prepare(load_config("gridworld", "smoke"))
+    run.write_results({"score": 1.0})
+    umask = os.umask(0o022)
+    os.umask(umask)
+    assert stat.S_IMODE(run.config.stat().st_mode) == stat.S_IMODE(run.results.stat().st_mode) == 0o666 & ~umask
+
+
+def test_new_results_have_a_new_stamp(tmp_path):
+    run = RunDir(tmp_path)
+    assert run.results_stamp() is None
+    run.write_results({"score": 0.5})
+    first = run.results_stamp()
+    run.write_results({"score": 0.5})
+    assert first is not None and run.results_stamp() not in (None, first)

@@ -18,7 +18,6 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Protocol
 
 import torch
@@ -108,8 +107,7 @@ class Launcher:
 
     def start(self) -> dict:
         """Run to the end; the contents of results.json."""
-        results = self.run_dir.results
-        results.unlink(missing_ok=True)
+        earlier_results = self.run_dir.results_stamp()
         with open_session(router_bus(self.endpoint, self.run.bus.lease_ms)) as session:
             say(f"bus router at {self.endpoint}, run id {self.run_id}")
             node = Node(session, self.run_id, "launcher", "0")
@@ -122,19 +120,20 @@ class Launcher:
                     runner: ServiceRunner = ThreadRunner(self.run, self.run_dir, session)
                 else:
                     runner = ProcessRunner(self.run, self.run_dir, self.endpoint, node)
-                self._run(runner, node, results)
+                self._run(runner, node, earlier_results)
             finally:
                 self.run_dir.remove_launcher_address()
                 node.close()
         return self.run_dir.read_results()
 
-    def _run(self, runner: ServiceRunner, node: Node, results: Path) -> None:
-        """Observers first, the services once the observers listen, until results.json is there."""
+    def _run(self, runner: ServiceRunner, node: Node, earlier_results: tuple[int, int] | None) -> None:
+        """Observers first, the services once the observers listen, until a new results.json is
+        there (a finished run's results stay until new ones replace them)."""
         runner.start_observers(self.observers)
         try:
             self._wait_ready(runner.check)
             runner.start_services(service_plan(self.run))
-            while not results.exists():
+            while self.run_dir.results_stamp() in (None, earlier_results):
                 self._report()
                 runner.check()
                 time.sleep(POLL_SECONDS)
