@@ -12,6 +12,38 @@ from actgen.errors import UserError, reports_user_errors
 
 Command = Callable[[argparse.Namespace], int]
 
+DESCRIPTION = """\
+Reinforcement learning with actions never seen in training.
+
+To train (the main job): deploy/local.sh --env gridworld --preset local
+  runs every step below as services on this machine and prints train / validation / test scores
+  (deploy/local.sh --help for its options). The commands here run one step at a time, or work
+  on a run that is done."""
+
+EPILOG = """\
+examples:
+  actgen datasets --env gridworld --preset smoke --run runs/try
+  actgen embed --env gridworld --preset smoke --run runs/try
+  actgen eval --run runs/gridworld-local-s1 --split test --episodes 500
+  actgen replay runs/gridworld-local-s1/record
+
+exit status: 0 done, 2 a user error (a bad flag, config or file), 130 interrupted."""
+
+RESTART_HELP = ("start the run over: delete the run directory's outputs (config, datasets, embedder, checkpoints, "
+                "results, logs, recording) first; without it, settings other than the saved ones are refused")
+"""The help of --restart, for every command that prepares a run directory."""
+
+
+def positive_int(text: str) -> int:
+    """An argparse type: a whole number of at least 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, not {value}")
+    return value
+
 
 @reports_user_errors("actgen")
 def main(argv: list[str] | None = None) -> int:
@@ -25,8 +57,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="actgen", description="Reinforcement learning with actions never seen in training.")
-    commands = parser.add_subparsers(required=True, metavar="COMMAND")
+    parser = argparse.ArgumentParser(prog="actgen", description=DESCRIPTION, epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    commands = parser.add_subparsers(required=True, metavar="COMMAND", title="commands (each has its own --help)")
 
     datasets = commands.add_parser("datasets", help="generate (or finish) the action datasets of an environment")
     _add_run_options(datasets)
@@ -42,7 +74,7 @@ def _parser() -> argparse.ArgumentParser:
     source.add_argument("--from-mcap", type=Path, nargs="+", metavar="FILE",
                         help="a recording of the run (.mcap files, or its record/ directory): its config, embeddings and weights")
     evaluate.add_argument("--split", default="test", choices=("train", "val", "test"))
-    evaluate.add_argument("--episodes", type=int, default=None, help="episodes to run (default: the run's final evaluation count)")
+    evaluate.add_argument("--episodes", type=positive_int, default=None, help="episodes to run, at least 1 (default: the run's final evaluation count)")
     evaluate.add_argument("--weights", default="best", choices=("best", "latest"),
                           help="with --run: the best validated version (default) or the learner's latest checkpoint")
     evaluate.add_argument("--version", type=int, default=None, metavar="N",
@@ -69,10 +101,11 @@ def _parser() -> argparse.ArgumentParser:
 def _add_run_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--env", required=True, metavar="ENV", help=env_help())
     parser.add_argument("--preset", default="local", help="smoke, local or paper (default: local)")
-    parser.add_argument("--run", required=True, type=Path, metavar="DIR", help="the run directory (created if needed)")
+    parser.add_argument("--run", required=True, type=Path, metavar="DIR", help="the run directory (created if needed; relative to the current directory)")
     parser.add_argument("--seed", type=int, default=None, help="the run's seed (default: the preset's)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override one config field, such as --set ppo.lr=3e-4 (repeatable)")
+    parser.add_argument("--restart", action="store_true", help=RESTART_HELP)
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -85,7 +118,7 @@ def _prepare_run(args: argparse.Namespace, check: bool = False):
     config = load_config(args.env, args.preset, args.overrides, seed=args.seed)
     if check:
         get_suite(config.env).check(config)
-    RunDir(args.run).prepare(config)
+    RunDir(args.run).prepare(config, restart=args.restart, announce=True)
     return config
 
 
@@ -95,7 +128,7 @@ def _datasets(args: argparse.Namespace) -> int:
 
     config = _prepare_run(args)
     get_suite(config.env).generate_datasets(config, args.run, progress=not args.quiet)
-    print(f"datasets ready in {RunDir(args.run).datasets_dir}")
+    print(f"datasets ready in {RunDir(args.run).datasets_dir.resolve()}")
     return 0
 
 
@@ -120,9 +153,7 @@ def _eval(args: argparse.Namespace) -> int:
     else:
         config, table, version, tensors = _run_policy(args)
         which = f"{args.weights} weights"
-    episodes = args.episodes or config.evaluator.final_episodes
-    if episodes < 1:
-        raise UserError("--episodes must be at least 1")
+    episodes = config.evaluator.final_episodes if args.episodes is None else args.episodes
     result = SplitEvaluator(config, table)(tensors, args.split, episodes)
     print(f"{config.env} {args.split} ({which}, version {version}): {result.score:.4f} ± {result.ci95:.4f} "
           f"over {result.episodes} episodes (mean return {result.episode_return:.4f})")
@@ -152,11 +183,13 @@ def _recorded_policy(args: argparse.Namespace):
 
 
 def _replay(args: argparse.Namespace) -> int:
+    from actgen.fileio import ensure_writable_dir
     from actgen.record.reader import recording_files
     from actgen.record.replay import replay
 
     files = recording_files(args.files)
     rrd = args.rrd or _default_rrd(args.files[0])
+    ensure_writable_dir(rrd.parent)
     report = replay(files, rrd, args.rerun_url, progress=not args.quiet)
     shown = ", ".join(f"{count} {kind}" for kind, count in sorted(report.received.items()))
     print(f"replayed {len(files)} file(s) into {report.rrd}: {shown or 'nothing to show'}")

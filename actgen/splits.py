@@ -9,17 +9,18 @@ from __future__ import annotations
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from zipfile import BadZipFile
 
 import numpy as np
 
 from actgen.errors import UserError
-from actgen.fileio import atomic_save_npz
+from actgen.fileio import NPZ_READ_ERRORS, atomic_save_npz, damaged_file
 
 TRAIN, VAL, TEST = 0, 1, 2
 SPLIT_NAMES = ("train", "val", "test")
 OUTSIDE = -1
 """Membership of actions in no split (such as CREATE tools that a split leaves out)."""
+REBUILD_EMBEDDINGS = "delete it and run `actgen embed` or deploy/local.sh on the run again to rebuild it"
+"""What to do about a damaged splits or embeddings file (the embedder writes both)."""
 
 
 @dataclass(frozen=True)
@@ -56,8 +57,10 @@ class Splits:
         try:
             with np.load(path, allow_pickle=False) as data:
                 return cls(*(data[name].astype(np.int64) for name in SPLIT_NAMES))
-        except (OSError, KeyError, ValueError, TypeError, EOFError, BadZipFile) as error:
-            raise UserError(f"cannot read splits {path}: {error}") from None
+        except FileNotFoundError:
+            raise UserError(f"no splits at {path}: run `actgen embed` first") from None
+        except NPZ_READ_ERRORS as error:
+            raise UserError(damaged_file("splits file", path, error, REBUILD_EMBEDDINGS)) from None
 
 
 def reference_splits(name: str, validation_fraction: float = 0.5) -> Splits:

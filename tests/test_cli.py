@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from actgen.config import load_config
 from actgen.datasets import ActionDataset
 from actgen.runs import RunDir
 
@@ -16,8 +19,13 @@ SMALL = ["--set", "gridworld.dataset.trajectories_per_action=16"]
 USER_ERROR_EXIT = 2
 
 
+ROOT = Path(__file__).resolve().parents[1]
+
+
 def actgen(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "actgen.cli", *args], cwd=cwd, capture_output=True, text=True, timeout=120)
+    """The `actgen` command of this checkout, run in `cwd`."""
+    return subprocess.run([sys.executable, "-m", "actgen.cli", *args], cwd=cwd, capture_output=True, text=True, timeout=120,
+                          env={**os.environ, "PYTHONPATH": str(ROOT)})
 
 
 def assert_one_line_error(result: subprocess.CompletedProcess, *fragments: str) -> None:
@@ -97,3 +105,38 @@ def test_changed_settings_on_an_existing_run_are_refused(tmp_path):
     other = ["--set", "gridworld.dataset.trajectories_per_action=8"]
     result = actgen("datasets", "--env", "gridworld", "--preset", "smoke", "--run", str(run), "--quiet", *other, cwd=tmp_path)
     assert_one_line_error(result, "other settings")
+
+
+def test_a_command_with_other_settings_leaves_the_saved_config_alone_until_restart(tmp_path):
+    run = RunDir(tmp_path / "run")
+    smoke = ["datasets", "--env", "gridworld", "--run", "run", "--quiet", *SMALL]
+    first = actgen(*smoke, "--preset", "smoke", cwd=tmp_path)
+    assert first.returncode == 0, first.stderr
+    assert f"saved in {run.config}" in first.stdout and "gridworld / smoke / seed 1" in first.stdout
+    saved = run.config.read_bytes()
+    refused = actgen(*smoke, "--preset", "local", cwd=tmp_path)
+    assert_one_line_error(refused, "holds a run with other settings", 'preset: "smoke" -> "local"', "--restart")
+    assert run.config.read_bytes() == saved
+    restarted = actgen(*smoke, "--preset", "local", "--restart", cwd=tmp_path)
+    assert restarted.returncode == 0, restarted.stderr
+    assert json.loads(run.config.read_text())["preset"] == "local"
+
+
+@pytest.mark.parametrize("damage", [lambda data: b"", lambda data: data[: len(data) // 2]], ids=["empty", "truncated"])
+def test_a_damaged_embeddings_file_is_one_line_saying_what_to_do(tmp_path, damage):
+    run = RunDir(tmp_path / "run").prepare(load_config("gridworld", "smoke"))
+    np.savez(run.embeddings, vectors=np.zeros((1024, 16), np.float32))
+    run.embeddings.write_bytes(damage(run.embeddings.read_bytes()))
+    result = actgen("eval", "--run", str(run), cwd=tmp_path)
+    assert_one_line_error(result, f"damaged embeddings file {run.embeddings}", "delete it and run `actgen embed`")
+
+
+def test_eval_refuses_zero_episodes_before_loading_anything(tmp_path):
+    result = actgen("eval", "--run", str(tmp_path), "--episodes", "0", cwd=tmp_path)
+    assert result.returncode == USER_ERROR_EXIT and "--episodes: must be at least 1, not 0" in result.stderr
+
+
+def test_help_says_how_to_train_first():
+    result = actgen("--help", cwd=ROOT)
+    description = result.stdout.split("options:")[0]
+    assert result.returncode == 0 and "To train (the main job): deploy/local.sh" in description

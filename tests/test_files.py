@@ -13,6 +13,9 @@ import numpy as np
 import pytest
 import torch
 
+from actgen.bus import schemas
+from actgen.bus.codec import encode
+from actgen.cli import main as cli_main
 from actgen.config import RunConfig, load_config
 from actgen.envs.action_sets import UniformSets
 from actgen.envs.gridworld.suite import ground_truth_features
@@ -23,6 +26,7 @@ from actgen.policy.agent import Agent
 from actgen.policy.build import make_policy
 from actgen.ppo.learner import PPOLearner, load_checkpoint_state
 from actgen.ppo.rollout import RolloutCollector
+from actgen.record.writer import RunRecorder
 from actgen.runs import RunDir
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -182,3 +186,13 @@ def test_an_in_process_run_on_a_full_disk_stops_with_one_line_not_a_thread_trace
     assert "Traceback" not in done.stderr and "Exception in thread" not in done.stderr
     assert [line for line in done.stderr.splitlines() if line.startswith("actgen: error:")] == done.stderr.strip().splitlines()[-1:]
     assert "No space left on device" in done.stderr
+
+
+def test_a_replay_into_a_read_only_directory_is_one_clear_error(mounted, tmp_path, capsys):
+    run = load_config("gridworld", "smoke")
+    recorder = RunRecorder(RunDir(tmp_path).record_dir(), "unit", run.to_json(), run.record)
+    recorder.record("metrics/learner/0", encode(schemas.METRICS, {"service": "learner", "instance": "0", "step": 0, "time": 1.7e9, "values": {"loss": 0.5}}), 1_000)
+    recorder.close()
+    read_only = mounted("ro,size=64k")
+    assert cli_main(["replay", str(RunDir(tmp_path).record_dir()), "--rrd", str(read_only / "replay.rrd"), "--quiet"]) == 2
+    assert capsys.readouterr().err.strip() == f"actgen: error: cannot write to directory {read_only}: Read-only file system"

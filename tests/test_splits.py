@@ -102,7 +102,7 @@ def test_a_corrupt_splits_file_is_a_user_error(tmp_path, write):
 
 
 def test_a_missing_splits_file_is_a_user_error(tmp_path):
-    with pytest.raises(UserError, match="cannot read splits"):
+    with pytest.raises(UserError, match="no splits at .*absent.npz: run `actgen embed` first"):
         Splits.load(tmp_path / "absent.npz")
 
 

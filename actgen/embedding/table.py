@@ -19,8 +19,8 @@ from typing import Any
 import numpy as np
 
 from actgen.errors import UserError
-from actgen.fileio import atomic_save_npz
-from actgen.splits import OUTSIDE, TRAIN, Splits
+from actgen.fileio import NPZ_READ_ERRORS, atomic_save_npz, damaged_file
+from actgen.splits import OUTSIDE, REBUILD_EMBEDDINGS, TRAIN, Splits
 
 ARRAYS = ("ids", "vectors", "split", "cluster")
 
@@ -103,12 +103,12 @@ class EmbeddingTable:
                 values.update(method=str(data["method"]), model_id=str(data["model_id"]))
         except FileNotFoundError:
             raise UserError(f"no embeddings at {path}: run `actgen embed` first") from None
-        except (OSError, KeyError, ValueError) as error:
-            raise UserError(f"corrupt embeddings file {path}: {error}") from None
+        except NPZ_READ_ERRORS as error:
+            raise UserError(damaged_file("embeddings file", path, error, REBUILD_EMBEDDINGS)) from None
         try:
             return cls(**values)
         except ValueError as error:
-            raise UserError(f"corrupt embeddings file {path}: {error}") from None
+            raise UserError(damaged_file("embeddings file", path, error, REBUILD_EMBEDDINGS)) from None
 
 
 def digest(vectors: np.ndarray) -> str:
