@@ -42,7 +42,9 @@ RUN_TIMEOUT_SECONDS = 900
 2 cores, several when other work shares them)."""
 PATIENCE_SECONDS = 120.0
 """How long a test waits for something a live run should do (a deadline, not a timing check)."""
-SPEC_KEYS = {"env", "method", "seed", "config", "metric", "env_steps", "wall_s", "best_version", "score", "ci95", "episodes"}
+SPEC_KEYS = {"env", "method", "seed", "config", "metric", "env_steps", "wall_s", "run_wall_s", "best_version", "score",
+             "interval", "ci95", "ci95_low", "ci95_high", "episodes"}
+WALL_TIMES = ("wall_s", "run_wall_s")
 SPLITS = {"train", "val", "test"}
 UNOBSERVED = ("--no-record", "--no-view")
 """Runs after the first leave out the recorder and the viewer (tests/test_record*.py cover them)."""
@@ -113,11 +115,13 @@ def test_smoke_run_writes_results_in_the_shape_of_the_spec(smoke):
     assert set(results) == SPEC_KEYS
     assert (results["env"], results["method"], results["seed"], results["config"], results["metric"]) == (
         "gridworld", "hvae-utility", config.seed, "smoke", "success")
-    for key in ("score", "ci95", "episodes"):
+    for key in ("score", "ci95", "ci95_low", "ci95_high", "episodes"):
         assert set(results[key]) == SPLITS
-    assert all(0.0 <= results["score"][split] <= 1.0 and results["ci95"][split] >= 0.0 for split in SPLITS)
+    assert all(0.0 <= results["ci95_low"][split] <= results["score"][split] <= results["ci95_high"][split] <= 1.0 for split in SPLITS)
     assert isinstance(results["best_version"], int) and results["best_version"] >= 0
     assert isinstance(results["wall_s"], float) and results["wall_s"] > 0
+    # the whole run (datasets and embedder included) outlasts its evaluator, and the launch it is part of
+    assert results["wall_s"] < results["run_wall_s"] <= smoke["wall"]
 
 
 def test_smoke_run_really_ran_its_episodes_and_steps(smoke):
@@ -130,11 +134,15 @@ def test_smoke_run_really_ran_its_episodes_and_steps(smoke):
     assert results["env_steps"] % (config.ppo.rollout_steps * config.actor.envs_per_actor) == 0
     # at least one update, and at most one per rollout (a distributed batch takes every rollout waiting)
     assert 1 <= checkpoint["version"] <= results["env_steps"] // (config.ppo.rollout_steps * config.actor.envs_per_actor)
-    # a success rate over n episodes of 0/1 outcomes has its interval fixed by the rate itself
-    n = config.evaluator.final_episodes
+    # a success rate over n episodes of 0/1 outcomes has its (Wilson) interval fixed by the rate itself
+    n, z = config.evaluator.final_episodes, 1.959964
+    assert results["interval"] == "wilson"
     for split in SPLITS:
         p = results["score"][split]
-        assert results["ci95"][split] == pytest.approx(1.959964 * math.sqrt(p * (1 - p) * n / (n - 1) / n), abs=1e-4)
+        centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+        half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+        assert (results["ci95_low"][split], results["ci95_high"][split]) == pytest.approx((centre - half, centre + half), abs=1e-4)
+        assert results["ci95"][split] == pytest.approx(half, abs=1e-4)
 
 
 def test_smoke_run_leaves_no_process_behind_and_logs_every_service(smoke):
@@ -254,7 +262,8 @@ def test_sync_run_has_no_policy_lag_and_uses_every_actor(sync_run):
 
 def test_sync_run_gives_the_same_results_and_weights_as_the_in_process_run(sync_run, in_process_run):
     sync, in_process = dict(sync_run["results"]), dict(in_process_run["results"])
-    sync.pop("wall_s"), in_process.pop("wall_s")
+    for key in WALL_TIMES:
+        sync.pop(key), in_process.pop(key)
     assert sync == in_process
     first, second = final_policy(sync_run["dir"]), final_policy(in_process_run["dir"])
     assert first.keys() == second.keys()
@@ -400,7 +409,8 @@ def test_sync_and_in_process_runs_built_from_scratch_are_the_same(tmp_path):
     threads = "--set=embedding.torch_threads=1"
     sync, _ = launch(tmp_path / "sync", "--sync", threads, *UNOBSERVED)
     in_process, _ = launch(tmp_path / "in-process", "--in-process", threads, *UNOBSERVED)
-    sync.pop("wall_s"), in_process.pop("wall_s")
+    for key in WALL_TIMES:
+        sync.pop(key), in_process.pop(key)
     assert sync == in_process
     first, second = final_policy(tmp_path / "sync"), final_policy(tmp_path / "in-process")
     assert all(torch.equal(first[name], second[name]) for name in first)

@@ -1,5 +1,6 @@
 """Validates every few versions on the validation actions, keeps the best version, and when
-training ends evaluates it on the test, validation and training actions (`results.json`)."""
+training ends evaluates it on the test, validation and training actions (`results.json`): the
+final validation runs episodes of its own, not those the best version was chosen by."""
 
 from __future__ import annotations
 
@@ -57,7 +58,7 @@ class EvaluatorService:
                 return
 
     def _validate(self, weights: PolicyWeights) -> None:
-        result = self.evaluate(weights.tensors, "val", self.run_config.evaluator.val_episodes)
+        result = self.evaluate.select(weights.tensors, self.run_config.evaluator.val_episodes)
         self.evaluated = weights.version
         self._publish("val", "validation", weights.version, result)
         if self.best is None or result.score > self.best[0]:
@@ -74,9 +75,12 @@ class EvaluatorService:
         self.run_dir.write_results({
             "env": run.env, "method": run.method, "seed": run.seed, "config": run.preset, "metric": self.evaluate.suite.metric,
             "env_steps": env_steps, "wall_s": round(time.time() - self.started, 1), "best_version": version,
-            "score": {name: round(results[name].score, 4) for name in SPLIT_NAMES},
-            "ci95": {name: round(results[name].ci95, 4) for name in SPLIT_NAMES},
-            "episodes": {name: results[name].episodes for name in SPLIT_NAMES},
+            "score": _per_split(results, "score"),
+            "interval": self.evaluate.interval,
+            "ci95": _per_split(results, "ci95"),
+            "ci95_low": _per_split(results, "low"),
+            "ci95_high": _per_split(results, "high"),
+            "episodes": _per_split(results, "episodes"),
         })
 
     def _publish(self, split: str, phase: str, version: int, result: EvalResult) -> None:
@@ -84,3 +88,8 @@ class EvaluatorService:
                 "score": result.score, "ci95": result.ci95, "episode_return": result.episode_return}
         self.node.publisher(self.node.keys.eval(split), reliable=True).put(encode(schemas.EVAL, body))
         self.node.publish_metrics(version, {f"{split}/score": result.score, f"{split}/ci95": result.ci95})
+
+
+def _per_split(results: dict[str, EvalResult], field: str) -> dict[str, float]:
+    """One figure of every split's result, rounded for results.json."""
+    return {name: round(getattr(results[name], field), 4) for name in SPLIT_NAMES}

@@ -108,6 +108,7 @@ class Launcher:
 
     def start(self) -> dict:
         """Run to the end; the contents of results.json."""
+        started = time.time()
         results = self.run_dir.results
         results.unlink(missing_ok=True)
         with open_session(router_bus(self.endpoint, self.run.bus.lease_ms)) as session:
@@ -126,7 +127,16 @@ class Launcher:
             finally:
                 self.run_dir.remove_launcher_address()
                 node.close()
-        return self.run_dir.read_results()
+        return self.add_run_wall_time(started)
+
+    def add_run_wall_time(self, started: float) -> dict:
+        """Add to results.json "run_wall_s": the seconds from this launch (`started`, epoch seconds)
+        to results.json being written, so every stage this launch ran (datasets, embedder,
+        training, evaluation); the evaluator's own "wall_s" cannot see the stages before it."""
+        results = self.run_dir.read_results()
+        results["run_wall_s"] = round(self.run_dir.results.stat().st_mtime - started, 1)
+        self.run_dir.write_results(results)
+        return results
 
     def _run(self, runner: ServiceRunner, node: Node, results: Path) -> None:
         """Observers first, the services once the observers listen, until results.json is there."""
