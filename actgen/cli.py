@@ -63,6 +63,11 @@ def _parser() -> argparse.ArgumentParser:
     salvage.add_argument("--out", type=Path, default=None, metavar="OUT",
                          help="where to write the recovered file (default: FILE without .partial, or FILE.salvaged.mcap)")
     salvage.set_defaults(command=_salvage)
+
+    report = commands.add_parser("report", help="gather finished runs into a table against the paper's numbers, with figures")
+    report.add_argument("runs", type=Path, nargs="+", metavar="RUN_DIR", help="finished run directories (with results.json)")
+    report.add_argument("--out", type=Path, required=True, metavar="DIR", help="where to write report.md and the figures (PNG and SVG)")
+    report.set_defaults(command=_report)
     return parser
 
 
@@ -177,6 +182,15 @@ def _salvage(args: argparse.Namespace) -> int:
 
     report = salvage(args.file, args.out)
     print(f"recovered {report.messages} messages on {report.channels} channels into {report.output} (reading stopped at {report.stopped_by})")
+    return 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from actgen.report import write_report
+
+    report = write_report(args.runs, args.out)
+    print(report.markdown.read_text(), end="")
+    print(f"wrote {report.markdown} and {len(report.figures)} figure files in {args.out}")
     return 0
 
 

@@ -1,0 +1,119 @@
+"""`actgen report` on two tiny fake runs: real run directories, results.json and MCAP recordings."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from actgen.bus import schemas
+from actgen.bus.codec import encode
+from actgen.cli import main
+from actgen.config import load_config
+from actgen.record.writer import RunRecorder
+from actgen.report import across_seeds, group_runs, load_run, load_targets, t_quantile_975, validation_curve, write_report
+from actgen.runs import RunDir
+
+TEST_SCORES = {1: 0.70, 2: 0.76}
+VALIDATIONS = {1: [(0, 0.1), (2, 0.4), (4, 0.6)], 2: [(0, 0.2), (2, 0.5), (4, 0.7)]}
+"""(version, validation score) the fake evaluator published, per seed."""
+STEPS_PER_VERSION = 1000
+
+
+def fake_run(root: Path, seed: int) -> RunDir:
+    """A finished grid-world run of seed `seed`: its config, results.json and a recording of its
+    learner's metrics and its evaluator's validations."""
+    config = load_config("gridworld", "smoke", seed=seed)
+    run = RunDir(root / f"gridworld-s{seed}").prepare(config)
+    test = TEST_SCORES[seed]
+    run.write_results({
+        "env": "gridworld", "method": config.method, "seed": seed, "config": "smoke", "metric": "success",
+        "env_steps": 4 * STEPS_PER_VERSION, "wall_s": 30.0, "run_wall_s": 95.0, "best_version": 4,
+        "score": {"train": 0.9, "val": 0.6, "test": test}, "interval": "wilson",
+        "ci95": {"train": 0.02, "val": 0.03, "test": 0.03},
+        "ci95_low": {"train": 0.88, "val": 0.57, "test": test - 0.029}, "ci95_high": {"train": 0.92, "val": 0.63, "test": test + 0.027},
+        "episodes": {"train": 1000, "val": 1000, "test": 1000},
+    })
+    recorder = RunRecorder(run.record_dir(), run.run_id, config.to_json(), config.record)
+    time = 1_000
+    for version in range(1, 5):
+        time += 1
+        metrics = {"service": "learner", "instance": "0", "step": version, "time": 1.7e9 + version,
+                   "values": {"env_steps": float(version * STEPS_PER_VERSION), "loss": 0.1}}
+        recorder.record("metrics/learner/0", encode(schemas.METRICS, metrics), time)
+    for version, score in VALIDATIONS[seed]:
+        time += 1
+        validation = {"split": "val", "phase": "validation", "version": version, "metric": "success", "episodes": 64,
+                      "score": score, "ci95": 0.1, "episode_return": score}
+        recorder.record("eval/val", encode(schemas.EVAL, validation), time)
+    final = {"split": "val", "phase": "final", "version": 4, "metric": "success", "episodes": 1000, "score": 0.6, "ci95": 0.03, "episode_return": 0.6}
+    recorder.record("eval/val", encode(schemas.EVAL, final), time + 1)
+    recorder.close()
+    return run
+
+
+@pytest.fixture
+def runs(tmp_path) -> list[RunDir]:
+    return [fake_run(tmp_path / "runs", seed) for seed in (1, 2)]
+
+
+def test_t_quantiles_match_the_standard_table():
+    known = {1: 12.706, 2: 4.303, 5: 2.571, 10: 2.228, 30: 2.042, 40: 2.021, 60: 2.000, 120: 1.980}
+    for dof, quantile in known.items():
+        assert t_quantile_975(dof) == pytest.approx(quantile, abs=1e-3), dof
+    assert t_quantile_975(10**6) == pytest.approx(1.96, abs=1e-4)
+
+
+def test_across_seeds_gives_mean_sd_and_t_interval():
+    spread = across_seeds([0.70, 0.76])
+    assert (spread.mean, spread.sd) == pytest.approx((0.73, 0.03 * math.sqrt(2)))
+    assert spread.half == pytest.approx(12.706 * 0.03 * math.sqrt(2) / math.sqrt(2))
+    assert across_seeds([0.5]).half == 0.0
+
+
+def test_learning_curve_is_validation_score_against_the_learners_env_steps(runs):
+    assert validation_curve(runs[0]) == [(0, 0.1), (2 * STEPS_PER_VERSION, 0.4), (4 * STEPS_PER_VERSION, 0.6)]
+    assert validation_curve(RunDir(runs[0].path.parent / "unrecorded")) == []
+
+
+def test_report_table_holds_each_seed_their_mean_and_the_papers_numbers(runs, tmp_path):
+    groups = group_runs(load_run(run) for run in runs)
+    assert len(groups) == 1 and [run.seed for run in next(iter(groups.values()))] == [1, 2]
+    report = write_report(runs, tmp_path / "report")
+    table = report.markdown.read_text()
+    rows = [line for line in table.splitlines() if line.startswith("| gridworld |")]
+    assert len(rows) == 3
+    first, _, mean = ([cell.strip() for cell in row.strip("|").split("|")] for row in rows)
+    assert first[:7] == ["gridworld", "hvae-utility", "smoke", "reference", "1", "4,000", "1 min 35 s"]
+    assert first[7:10] == ["0.900 [0.880, 0.920]", "0.600 [0.570, 0.630]", "0.700 [0.671, 0.727]"]
+    half = 12.706 * 0.03 * math.sqrt(2) / math.sqrt(2)
+    assert mean[4] == "mean of 2"
+    assert mean[9] == f"**0.730** ± {half:.3f} (sd {0.03 * math.sqrt(2):.3f})"
+    assert mean[10:] == ["0.7", "0.9"]  # the paper's test and train scores for the grid world
+    assert load_targets()["source"] in table
+
+
+def test_report_writes_every_figure_as_png_and_svg(runs, tmp_path):
+    report = write_report(runs, tmp_path / "report")
+    names = sorted(path.name for path in report.figures)
+    stems = ["curves-gridworld-hvae-utility-smoke-reference", "test-gridworld"]
+    assert names == sorted(f"{stem}.{extension}" for stem in stems for extension in ("png", "svg"))
+    markdown = report.markdown.read_text()
+    for path in report.figures:
+        if path.suffix == ".png":
+            assert path.read_bytes().startswith(b"\x89PNG") and f"({path.name})" in markdown
+        else:
+            assert b"<svg" in path.read_bytes()
+
+
+def test_actgen_report_command(runs, tmp_path, capsys):
+    out = tmp_path / "cli-report"
+    assert main(["report", *map(str, runs), "--out", str(out)]) == 0
+    assert "mean of 2" in capsys.readouterr().out
+    assert (out / "report.md").is_file() and (out / "test-gridworld.svg").is_file()
+
+
+def test_report_refuses_two_runs_of_the_same_group_and_seed(runs, tmp_path):
+    copy = fake_run(tmp_path / "again", 1)
+    assert main(["report", str(runs[0]), str(copy), "--out", str(tmp_path / "out")]) == 2
