@@ -58,6 +58,11 @@ def _parser() -> argparse.ArgumentParser:
     replay.add_argument("--quiet", action="store_true", help="no progress bar")
     replay.set_defaults(command=_replay)
 
+    plot = commands.add_parser("plot", help="draw a run's learning curves as PNG files, from its metrics tables")
+    plot.add_argument("--run", required=True, type=Path, metavar="DIR", help="a run directory (its metrics/ tables), finished or not")
+    plot.add_argument("--out", type=Path, default=None, metavar="DIR", help="where to write the figures (default: the run's plots/)")
+    plot.set_defaults(command=_plot)
+
     salvage = commands.add_parser("salvage", help="recover an MCAP file the recorder could not finish (it was killed)")
     salvage.add_argument("file", type=Path, metavar="FILE", help="an unfinished .mcap (or .mcap.partial) file")
     salvage.add_argument("--out", type=Path, default=None, metavar="OUT",
@@ -170,6 +175,22 @@ def _default_rrd(recording: Path) -> Path:
     if recording.is_dir():
         return recording.parent / "replay.rrd"
     return recording.with_suffix(".rrd")
+
+
+def _plot(args: argparse.Namespace) -> int:
+    from actgen.record.metrics_table import read_metrics
+    from actgen.record.plots import plot_curves
+    from actgen.runs import RunDir
+
+    run_dir = RunDir(args.run)
+    if not run_dir.metrics_dir.is_dir():
+        raise UserError(f"no metrics tables in {run_dir.metrics_dir}: is {run_dir} a run directory?")
+    table = read_metrics(run_dir.metrics_dir)
+    written = plot_curves(table, args.out or run_dir.plots_dir)
+    if not written:
+        raise UserError(f"the metrics tables in {run_dir.metrics_dir} hold no metric of the learning curves yet")
+    print(f"wrote {len(written)} figure(s) from {len(table)} metric values: {', '.join(str(path) for path in written)}")
+    return 0
 
 
 def _salvage(args: argparse.Namespace) -> int:

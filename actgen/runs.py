@@ -117,6 +117,20 @@ class RunDir:
         """The log of one service process (`learner`, `actor-0`, ...)."""
         return self.logs_dir / f"{label}.log"
 
+    @property
+    def metrics_dir(self) -> Path:
+        return self.path / "metrics"
+
+    def metrics_table(self, label: str) -> Path:
+        """The metrics one service instance published, as a CSV table (`learner`, `actor-0`, ...:
+        `actgen.record.metrics_table`)."""
+        return self.metrics_dir / f"{label}.csv"
+
+    @property
+    def plots_dir(self) -> Path:
+        """The learning curves `actgen plot` draws from the metrics tables."""
+        return self.path / "plots"
+
     def record_dir(self, instance: str = "0") -> Path:
         """Where a recorder writes its MCAP files: `record/`, or `record/<instance>/` for a
         second recorder of the run."""

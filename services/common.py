@@ -15,11 +15,12 @@ import torch
 from actgen.bus import schemas
 from actgen.bus.codec import Context
 from actgen.bus.node import Inbox, Node
-from actgen.bus.session import open_session
+from actgen.bus.session import Session, open_session
 from actgen.config import RunConfig
 from actgen.embedding.table import EmbeddingTable
 from actgen.errors import reports_user_errors
 from actgen.ppo.weights import PolicyWeights
+from actgen.record.metrics_table import MetricsTableWriter, table_label
 from actgen.runs import RunDir
 
 
@@ -53,7 +54,7 @@ def _serve(name: str, make: ServiceFactory, threads: Callable[[RunConfig], int],
         run.bus.config_file = args.bus_config
     torch.set_num_threads(threads(run))
     with open_session(run.bus) as session:
-        node = Node(session, run_dir.run_id, name, args.instance)
+        node = service_node(session, run_dir, name, args.instance)
         node.stop_with("launcher", run.supervision.absence_grace_seconds)
         for signum in (signal.SIGTERM, signal.SIGINT):
             signal.signal(signum, lambda *_: node.request_stop())
@@ -62,6 +63,12 @@ def _serve(name: str, make: ServiceFactory, threads: Callable[[RunConfig], int],
         finally:
             node.close()
     return 0
+
+
+def service_node(session: Session, run_dir: RunDir, service: str, instance: str) -> Node:
+    """A service instance's node, which also writes the metrics it publishes to the run's table of them."""
+    table = MetricsTableWriter(run_dir.metrics_table(table_label(service, instance)))
+    return Node(session, run_dir.run_id, service, instance, table)
 
 
 def fetch_embeddings(node: Node, num_actions: int) -> EmbeddingTable | None:

@@ -16,7 +16,7 @@ from actgen.ppo.learner import run_policy_weights
 from actgen.runs import RunDir
 
 ROOT = Path(__file__).resolve().parents[1]
-NAMED = {"datasets": "<env>", "log": "<service>"}
+NAMED = {"datasets": "<env>", "log": "<service>", "metrics_table": "<service>"}
 """The RunDir methods that take a name, and the placeholder the README writes for it."""
 
 

@@ -15,7 +15,7 @@ import math
 import threading
 import time
 from collections.abc import Callable, Iterator
-from typing import Any
+from typing import Any, Protocol
 
 import zenoh
 
@@ -31,8 +31,17 @@ CONTROL_CAPACITY = 16
 """Control messages kept until a service next checks for a stop (the newest, when more come)."""
 
 
+class MetricsSink(Protocol):
+    """Where a node also keeps the metrics it publishes (`actgen.record.metrics_table.MetricsTableWriter`)."""
+
+    def append(self, published_at: float, step: int, service: str, instance: str, values: dict[str, float]) -> None: ...
+
+    def close(self) -> None: ...
+
+
 class Node:
-    def __init__(self, session: zenoh.Session, run_id: str, service: str, instance: str):
+    def __init__(self, session: zenoh.Session, run_id: str, service: str, instance: str, metrics_table: MetricsSink | None = None):
+        """`metrics_table`, if given, gets every metrics message this node publishes (and is closed with it)."""
         self.session = session
         self.keys = Keys(run_id)
         self.service = service
@@ -40,6 +49,7 @@ class Node:
         self.rejections = RejectionCounter(f"{service}/{instance}")
         self.token = self.hold_token(service, instance)
         self._metrics = session.declare_publisher(self.keys.metrics(service, instance))
+        self.metrics_table = metrics_table
         self._servers: list[LatestServer] = []
         # A ring: a flood of stops while the service is busy drops old ones instead of blocking the session.
         self._control = self.inbox(self.keys.control, schemas.CONTROL, capacity=CONTROL_CAPACITY, latest_only=True)
@@ -132,6 +142,8 @@ class Node:
                 "values": {**values, **self.rejections.metrics()}}
         self._metrics.put(encode(schemas.METRICS, body))
         self._published_rejections = self.rejections.total()
+        if self.metrics_table is not None:
+            self.metrics_table.append(body["time"], step, self.service, self.instance, body["values"])
 
     def publish_new_rejections(self, step: int) -> None:
         """Publish the rejection counts if they grew since the last metrics (for loops that wait)."""
@@ -156,6 +168,8 @@ class Node:
         for server in self._servers:
             server.close()
         self.token.undeclare()
+        if self.metrics_table is not None:
+            self.metrics_table.close()
 
 
 class Inbox:

@@ -31,7 +31,7 @@ from actgen.config import BusConfig, RunConfig
 from actgen.errors import UserError
 from actgen.runs import RunDir
 from services.actor.service import ActorService
-from services.common import Service
+from services.common import Service, service_node
 from services.embedder.service import EmbedderService
 from services.evaluator.service import EvaluatorService
 from services.launch.supervise import RunFailed, ServiceProcess, Supervisor, describe_exit, last_line
@@ -297,7 +297,7 @@ class ThreadRunner:
     def _start(self, plan: Plan) -> list[tuple[Node, threading.Thread]]:
         started = []
         for name, instance in plan:
-            node = Node(self.session, self.run_id, name, instance)
+            node = service_node(self.session, self.run_dir, name, instance)
             service = SERVICE_CLASSES[name](node, self.run, self.run_dir, instance)
             thread = threading.Thread(target=self._guarded, args=(service,), name=f"{name}-{instance}", daemon=True)
             thread.start()
