@@ -58,6 +58,7 @@ def test_a_table_reads_back_in_time_order_across_files_and_restarts(tmp_path):
     first = MetricsTableWriter(run.metrics_table("learner"))
     first.append(10.0, 1, "learner", "0", {"loss": 0.5, "dropped/stale": 2.0})
     first.close()
+    first.append(11.5, 9, "learner", "0", {"loss": 9.0})  # from a service thread that outlived its node: dropped
     again = MetricsTableWriter(run.metrics_table("learner"))  # a restarted learner appends
     again.append(12.0, 2, "learner", "0", {"loss": 0.25})
     again.close()

@@ -31,7 +31,11 @@ from actgen.bus.node import Node
 from actgen.bus.session import open_session
 from actgen.config import BusConfig, RunConfig, load_config
 from actgen.embedding.table import EmbeddingTable
+from actgen.cli import main
 from actgen.ppo.learner import load_checkpoint_state
+from actgen.record.metrics_table import read_metrics
+from actgen.record.plots import FIGURES
+from actgen.record.reader import read_messages, recording_files
 from actgen.runs import RunDir
 from rl_helpers import Actor, eventually
 from services.launch.launcher import STOPPED
@@ -142,6 +146,18 @@ def test_smoke_run_leaves_no_process_behind_and_logs_every_service(smoke):
     assert processes_mentioning(str(run_dir)) == []
     assert {log.stem for log in RunDir(run_dir).logs_dir.glob("*.log")} == {"recorder", "viewer", "embedder", "learner", "actor-0", "actor-1", "evaluator"}
     assert RunDir(run_dir).best_weights.exists()
+
+
+def test_smoke_run_tables_hold_every_metric_recorded_and_plot_draws_them(smoke, tmp_path):
+    run = RunDir(smoke["dir"])
+    tables = read_metrics(run.metrics_dir)
+    assert {path.stem for path in run.metrics_dir.glob("*.csv")} == {"recorder", "viewer", "embedder", "learner", "actor-0", "actor-1", "evaluator"}
+    in_tables = set(zip(tables.services.tolist(), tables.instances.tolist(), tables.names_column.tolist()))
+    bodies = [message.body() for message in read_messages(recording_files([run.record_dir()])) if message.topic.startswith("metrics/")]
+    recorded = {(body["service"], body["instance"], name) for body in bodies for name in body["values"]}
+    assert recorded and recorded <= in_tables
+    assert main(["plot", "--run", str(run), "--out", str(tmp_path)]) == 0
+    assert {path.stem for path in tmp_path.glob("*.png")} == {figure.file for figure in FIGURES}
 
 
 class LiveRun:

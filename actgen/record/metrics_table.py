@@ -55,7 +55,7 @@ class MetricsTableWriter:
     """Appends one service instance's metrics to its CSV table, flushed about once a second.
 
     A table that cannot be written (a full disk, a directory gone) is given up with one warning:
-    the service it belongs to carries on.
+    the service it belongs to carries on. Rows appended after `close` are dropped.
     """
 
     def __init__(self, path: str | Path, flush_seconds: float = FLUSH_SECONDS):
@@ -64,11 +64,11 @@ class MetricsTableWriter:
         self._file: TextIO | None = None
         self._writer = None
         self._flushed_at = time.monotonic()
-        self._failed = False
+        self._stopped = False
 
     def append(self, published_at: float, step: int, service: str, instance: str, values: Mapping[str, float]) -> None:
         """One row per value of a metrics message."""
-        if self._failed:
+        if self._stopped:
             return
         try:
             writer = self._open()
@@ -79,7 +79,7 @@ class MetricsTableWriter:
             self._give_up(error)
 
     def flush(self) -> None:
-        if self._file is not None and not self._failed:
+        if self._file is not None and not self._stopped:
             try:
                 self._file.flush()
             except OSError as error:
@@ -88,6 +88,7 @@ class MetricsTableWriter:
 
     def close(self) -> None:
         self.flush()
+        self._stopped = True
         if self._file is not None:
             try:
                 self._file.close()
@@ -105,7 +106,7 @@ class MetricsTableWriter:
         return self._writer
 
     def _give_up(self, error: OSError) -> None:
-        self._failed = True
+        self._stopped = True
         log.warning("no longer writing metrics to %s: %s", self.path, error)
 
 
