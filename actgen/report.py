@@ -23,6 +23,7 @@ from matplotlib.figure import Figure
 from actgen.config import RunConfig
 from actgen.errors import UserError
 from actgen.fileio import atomic_write, atomic_write_bytes, ensure_writable_dir
+from actgen.record.metrics_table import read_metrics
 from actgen.record.reader import read_messages, recording_files
 from actgen.runs import RunDir
 from actgen.splits import SPLIT_NAMES
@@ -134,8 +135,24 @@ def validation_curve(run: RunDir) -> list[tuple[int, float]]:
 
 
 def _recorded_validations(run: RunDir) -> tuple[dict[int, int], dict[int, float]]:
-    """From the run's MCAP recording: the learner's env steps by version, and the validation
-    score by version (the evaluator's validation messages; the final evaluation's left out)."""
+    """The learner's env steps by version, and the validation score by version (the final
+    evaluation's left out): from the run's metrics tables, or from its MCAP recording where it
+    has none (a run made before the tables)."""
+    if any(run.metrics_dir.glob("*.csv")):
+        return _tabled_validations(run)
+    return _mcap_validations(run)
+
+
+def _tabled_validations(run: RunDir) -> tuple[dict[int, int], dict[int, float]]:
+    table = read_metrics(run.metrics_dir)
+    env_steps = {int(step): int(value) for series in table.series("env_steps", "learner") for step, value in zip(series.steps, series.values)}
+    final_started = min((float(series.times[0]) for series in table.series("test/score", "evaluator")), default=math.inf)
+    scores = {int(step): float(value) for series in table.series("val/score", "evaluator")
+              for time, step, value in zip(series.times, series.steps, series.values) if time < final_started}
+    return env_steps, scores
+
+
+def _mcap_validations(run: RunDir) -> tuple[dict[int, int], dict[int, float]]:
     env_steps: dict[int, int] = {}
     scores: dict[int, float] = {}
     record = run.record_dir()

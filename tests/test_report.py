@@ -11,6 +11,7 @@ from actgen.bus import schemas
 from actgen.bus.codec import encode
 from actgen.cli import main
 from actgen.config import load_config
+from actgen.record.metrics_table import MetricsTableWriter
 from actgen.record.writer import RunRecorder
 from actgen.report import across_seeds, group_runs, load_run, load_targets, t_quantile_975, validation_curve, write_report
 from actgen.runs import RunDir
@@ -75,6 +76,21 @@ def test_across_seeds_gives_mean_sd_and_t_interval():
 def test_learning_curve_is_validation_score_against_the_learners_env_steps(runs):
     assert validation_curve(runs[0]) == [(0, 0.1), (2 * STEPS_PER_VERSION, 0.4), (4 * STEPS_PER_VERSION, 0.6)]
     assert validation_curve(RunDir(runs[0].path.parent / "unrecorded")) == []
+
+
+def test_the_learning_curve_comes_from_the_metrics_tables_where_the_run_has_them(runs):
+    """The same curve as the recording's, the final evaluation's validation (after the test) left out."""
+    run = runs[0]
+    learner, evaluator = MetricsTableWriter(run.metrics_table("learner")), MetricsTableWriter(run.metrics_table("evaluator"))
+    for version in range(1, 5):
+        learner.append(1.7e9 + version, version, "learner", "0", {"env_steps": version * STEPS_PER_VERSION})
+    for version, score in VALIDATIONS[1]:
+        evaluator.append(1.7e9 + 10 + version, version, "evaluator", "0", {"val/score": score, "val/ci95": 0.1})
+    evaluator.append(1.7e9 + 20, 4, "evaluator", "0", {"test/score": 0.7})
+    evaluator.append(1.7e9 + 21, 4, "evaluator", "0", {"val/score": 0.99})
+    learner.close(), evaluator.close()
+    run.record_dir().rename(run.path / "recording-set-aside")
+    assert validation_curve(run) == [(0, 0.1), (2 * STEPS_PER_VERSION, 0.4), (4 * STEPS_PER_VERSION, 0.6)]
 
 
 def test_report_table_holds_each_seed_their_mean_and_the_papers_numbers(runs, tmp_path):
