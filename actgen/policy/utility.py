@@ -92,15 +92,14 @@ class PolicyOutput:
     """The distribution of the continuous parameters, mapped from [0, 1] to [-1, 1]."""
 
 
-class UtilityPolicy(nn.Module):
-    """Every parameter is initialised from its own generator seeded with `seed`, so that policies
-    built in different threads of one process start identical."""
+class StateActorCritic(nn.Module):
+    """What every policy of `actgen.policy` shares: the state encoders of the actor and the critic,
+    the critic, and (after the subclass's own head, through `_add_param_and_stop_heads`) the
+    heads of the continuous parameters and of the stop choice."""
 
-    def __init__(self, observation_space: gym.spaces.Box, embedding_dim: int, config: PolicyConfig,
-                 head: ActionHead = ActionHead(), normalize_observations: bool = True, seed: int = 0):
+    def __init__(self, observation_space: gym.spaces.Box, config: PolicyConfig, head: ActionHead, normalize_observations: bool, generator: torch.Generator):
         super().__init__()
         hidden = config.hidden_dim
-        g = torch.Generator().manual_seed(seed)
         self.image = is_image(observation_space)
         if head.param_dim and (head.param_low, head.param_high) != (-1.0, 1.0):
             raise ValueError(f"the Beta head draws parameters in [-1, 1], not [{head.param_low}, {head.param_high}]")
@@ -109,27 +108,33 @@ class UtilityPolicy(nn.Module):
         if config.observation_encoding == "onehot" and not takes_onehot(observation_space):
             raise ValueError(f"a one-hot observation encoding needs vectors of non-negative integer codes, not {observation_space}")
         if self.image:
-            self.actor_body = ImageEncoder(*observation_space.shape, hidden, g)
-            self.critic_body = ImageEncoder(*observation_space.shape, hidden, g)
+            self.actor_body = ImageEncoder(*observation_space.shape, hidden, generator)
+            self.critic_body = ImageEncoder(*observation_space.shape, hidden, generator)
         else:
             self.onehot_codes = int(observation_space.high.max()) + 1 if config.observation_encoding == "onehot" else 0
             features = int(np.prod(observation_space.shape)) * max(1, self.onehot_codes)
             self.obs_norm = RunningNorm((features,))
-            self.actor_body = VectorEncoder(features, hidden, g)
-            self.critic_body = VectorEncoder(features, hidden, g)
-        self.critic_head = orthogonal(nn.Linear(hidden, 1), 1.0, g)
-        self.action_projection = orthogonal(nn.Linear(embedding_dim, config.action_proj_dim), UTILITY_INIT_GAIN, g)
-        self.utility_state = orthogonal(nn.Linear(hidden, hidden), UTILITY_INIT_GAIN, g)
-        self.utility_action = orthogonal(nn.Linear(config.action_proj_dim, hidden, bias=False), UTILITY_INIT_GAIN, g)
-        self.utility_out = orthogonal(nn.Linear(hidden, 1), UTILITY_INIT_GAIN, g)
-        if head.param_dim:
-            self.param_head = orthogonal(nn.Linear(hidden, 2 * head.param_dim), UTILITY_INIT_GAIN, g)
-        if head.stop_choice:
-            self.stop_head = orthogonal(nn.Linear(hidden, 1), UTILITY_INIT_GAIN, g)
+            self.actor_body = VectorEncoder(features, hidden, generator)
+            self.critic_body = VectorEncoder(features, hidden, generator)
+        self.critic_head = orthogonal(nn.Linear(hidden, 1), 1.0, generator)
 
-    def action_keys(self, embeddings: torch.Tensor) -> torch.Tensor:
-        """The action part of the utility's first layer for every action: [A, hidden]."""
-        return self.utility_action(self.action_projection(embeddings))
+    def _add_param_and_stop_heads(self, hidden: int, generator: torch.Generator) -> None:
+        if self.head.param_dim:
+            self.param_head = orthogonal(nn.Linear(hidden, 2 * self.head.param_dim), UTILITY_INIT_GAIN, generator)
+        if self.head.stop_choice:
+            self.stop_head = orthogonal(nn.Linear(hidden, 1), UTILITY_INIT_GAIN, generator)
+
+    @property
+    def param_width(self) -> int:
+        """Columns of the `params` this policy's agent returns and its PPO update reads."""
+        return self.head.param_dim
+
+    def param_distribution(self, state: torch.Tensor) -> Beta | None:
+        """The Beta of the continuous parameters in encoded states `state` [B, hidden] (None: none)."""
+        if not self.head.param_dim:
+            return None
+        alpha, beta = (1.0 + nn.functional.softplus(self.param_head(state))).chunk(2, dim=-1)
+        return Beta(alpha, beta, validate_args=False)
 
     def features(self, obs: torch.Tensor) -> torch.Tensor:
         """Vector observations [B, ...] flattened and encoded, before normalisation: [B, F]."""
@@ -142,6 +147,33 @@ class UtilityPolicy(nn.Module):
             return obs
         features = self.features(obs)
         return self.obs_norm(features) if self.normalize_observations else features.float()
+
+    def critic_value(self, x: torch.Tensor) -> torch.Tensor:
+        """The critic's estimate [B] of prepared observations `x` (`prepare`)."""
+        return self.critic_head(self.critic_body(x)).squeeze(-1)
+
+    def value(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.critic_value(self.prepare(obs))
+
+
+class UtilityPolicy(StateActorCritic):
+    """Every parameter is initialised from its own generator seeded with `seed`, so that policies
+    built in different threads of one process start identical."""
+
+    def __init__(self, observation_space: gym.spaces.Box, embedding_dim: int, config: PolicyConfig,
+                 head: ActionHead = ActionHead(), normalize_observations: bool = True, seed: int = 0):
+        g = torch.Generator().manual_seed(seed)
+        super().__init__(observation_space, config, head, normalize_observations, g)
+        hidden = config.hidden_dim
+        self.action_projection = orthogonal(nn.Linear(embedding_dim, config.action_proj_dim), UTILITY_INIT_GAIN, g)
+        self.utility_state = orthogonal(nn.Linear(hidden, hidden), UTILITY_INIT_GAIN, g)
+        self.utility_action = orthogonal(nn.Linear(config.action_proj_dim, hidden, bias=False), UTILITY_INIT_GAIN, g)
+        self.utility_out = orthogonal(nn.Linear(hidden, 1), UTILITY_INIT_GAIN, g)
+        self._add_param_and_stop_heads(hidden, g)
+
+    def action_keys(self, embeddings: torch.Tensor) -> torch.Tensor:
+        """The action part of the utility's first layer for every action: [A, hidden]."""
+        return self.utility_action(self.action_projection(embeddings))
 
     def forward(self, obs: torch.Tensor, action_sets: torch.Tensor, keys: torch.Tensor) -> PolicyOutput:
         """Utilities of `action_sets` [B, K] (global ids indexing `keys`) in states `obs` [B, ...]."""
@@ -157,9 +189,6 @@ class UtilityPolicy(nn.Module):
             alpha, beta = (1.0 + nn.functional.softplus(self.param_head(state))).chunk(2, dim=-1)
             params = Beta(alpha, beta, validate_args=False)
         return PolicyOutput(logits, value, params)
-
-    def value(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.critic_head(self.critic_body(self.prepare(obs))).squeeze(-1)
 
 
 def log_prob_and_entropy(output: PolicyOutput, choice: torch.Tensor, params: torch.Tensor, continuous_entropy_coef: float) -> tuple[torch.Tensor, torch.Tensor]:
@@ -197,9 +226,14 @@ def sample_actions(output: PolicyOutput, rng: np.random.Generator, deterministic
     log_prob = Categorical(logits=output.logits, validate_args=False).log_prob(choice_t)
     if output.params is None:
         return choice.astype(np.int64), np.zeros((len(choice), 0), dtype=np.float32), log_prob.cpu().numpy().astype(np.float32)
-    alpha = output.params.concentration1.double().cpu().numpy()
-    beta = output.params.concentration0.double().cpu().numpy()
-    unit = alpha / (alpha + beta) if deterministic else rng.beta(alpha, beta)
-    params = (np.clip(unit, PARAM_EDGE, 1.0 - PARAM_EDGE) * 2.0 - 1.0).astype(np.float32)
+    params = sample_params(output.params, rng, deterministic)
     log_prob = log_prob + params_log_prob(output.params, torch.as_tensor(params, device=output.logits.device))
     return choice.astype(np.int64), params, log_prob.cpu().numpy().astype(np.float32)
+
+
+def sample_params(distribution: Beta, rng: np.random.Generator, deterministic: bool = False) -> np.ndarray:
+    """Continuous parameters [B, P] in [-1, 1] drawn with `rng` (the Beta's mean if `deterministic`)."""
+    alpha = distribution.concentration1.double().cpu().numpy()
+    beta = distribution.concentration0.double().cpu().numpy()
+    unit = alpha / (alpha + beta) if deterministic else rng.beta(alpha, beta)
+    return (np.clip(unit, PARAM_EDGE, 1.0 - PARAM_EDGE) * 2.0 - 1.0).astype(np.float32)
