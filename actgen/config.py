@@ -8,6 +8,7 @@ overrides any single field (`--set ppo.lr=3e-4`). The resolved configuration is 
 
 from __future__ import annotations
 
+import functools
 import json
 import tomllib
 from importlib import resources
@@ -21,14 +22,20 @@ from actgen.errors import UserError
 from actgen.section import Section
 
 PRESETS = ("smoke", "local", "paper")
+EMBEDDER_INPUT_FIELDS = ("encoding", "embedding_input")
+"""Fields of env sections that choose what a learned embedder reads (the grid world's cell
+encoding, CREATE's states or videos): a value other than the default names a method variant."""
 
 
 class EmbeddingConfig(Section):
     """The action embedder (paper §3.2; reference §1)."""
 
-    method: Literal["hvae", "vae", "ground_truth"] = "hvae"
+    method: Literal["hvae", "vae", "ground_truth", "random"] = "hvae"
+    """A learned embedder (`hvae`, `vae`), the env's given features (`ground_truth`), or a seeded
+    Gaussian vector of `action_dim` per action (`random`: a floor that no representation should
+    fall below)."""
     action_dim: int = 16
-    """Size of the action latent c (the embedding the policy sees)."""
+    """Size of the action latent c (the embedding the policy sees), and of random embeddings."""
     instance_dim: int = 16
     """Size of the per-sample latent z."""
     encoder_dim: int = 64
@@ -54,10 +61,20 @@ class EmbeddingConfig(Section):
     device: str = "auto"
     torch_threads: int = 2
 
+    @property
+    def learned(self) -> bool:
+        """Whether an embedder is trained on the action datasets (rather than the vectors given)."""
+        return self.method in ("hvae", "vae")
+
 
 class PolicyConfig(Section):
-    """The utility policy (paper Eq. 2; reference §3)."""
+    """The policy (paper Eq. 2; reference §3) and its baselines (paper §5.1; reference §3.4)."""
 
+    kind: Literal["utility", "nearest", "distance"] = "utility"
+    """`utility`: a softmax over the available actions' utilities f(s, c) (the paper's method).
+    `nearest`: a Gaussian point in embedding space; the available action nearest to it is taken.
+    `distance`: a softmax over the available actions of minus the squared distance between a point
+    in embedding space and their embeddings. See `actgen.policy.baselines`."""
     hidden_dim: int = 64
     action_proj_dim: int = 64
     param_entropy_coef: float = 0.1
@@ -237,8 +254,24 @@ class RunSettings(Section):
 
     @property
     def method(self) -> str:
-        """The method's name in results: the action representation, then the policy."""
-        return f"{self.embedding.method.replace('_', '-')}-utility"
+        """The method's name in results: the action representation, the policy, then the
+        ablations this run makes to its preset (`hvae-utility`, `random-nearest`,
+        `hvae-xy-utility-fixed-no-entropy`)."""
+        preset = _reference_config(self.env, self.preset)
+        parts = [self.embedding.method.replace("_", "-"), *self._embedder_input(preset), self.policy.kind]
+        if self.sampling.mode != preset.sampling.mode:
+            parts.append(self.sampling.mode)
+        if self.ppo.entropy_coef == 0 and preset.ppo.entropy_coef != 0:
+            parts.append("no-entropy")
+        return "-".join(parts)
+
+    def _embedder_input(self, preset: RunSettings) -> list[str]:
+        """The env's choice of what a learned embedder reads, where the run changes its preset's."""
+        if not self.embedding.learned:
+            return []
+        section, reference = self.env_section(), preset.env_section()
+        return [str(getattr(section, name)) for name in EMBEDDER_INPUT_FIELDS
+                if name in type(section).model_fields and getattr(section, name) != getattr(reference, name)]
 
     def env_section(self) -> Section:
         return getattr(self, self.env)
@@ -267,6 +300,16 @@ def load_config(env: str, preset: str, overrides: list[str] = (), seed: int | No
     for override in overrides:
         _apply_override(values, override)
     return _validate(values, f"preset {env}/{preset}")
+
+
+@functools.cache
+def _reference_config(env: str, preset: str) -> RunSettings:
+    """`preset` of `env` without overrides, against which a run's ablations are named (the
+    defaults where there is no such preset)."""
+    try:
+        return load_config(env, preset)
+    except UserError:
+        return _validate({"env": env, "preset": preset}, "defaults")
 
 
 def load_saved_config(path: str | Path) -> RunConfig:

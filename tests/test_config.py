@@ -62,7 +62,7 @@ def test_integers_are_accepted_where_floats_are_expected():
         ("gridworld", "smoke", ["nosuchsection.lr=1"], "nosuchsection: Extra inputs"),
         ("gridworld", "smoke", ["ppo.lr=fast"], "ppo.lr: Input should be a valid number"),
         ("gridworld", "smoke", ["ppo.epochs=2.5"], "ppo.epochs: Input should be a valid integer"),
-        ("gridworld", "smoke", ["embedding.method=magic"], "embedding.method: Input should be 'hvae', 'vae' or 'ground_truth'"),
+        ("gridworld", "smoke", ["embedding.method=magic"], "embedding.method: Input should be 'hvae', 'vae', 'ground_truth' or 'random'"),
         ("gridworld", "smoke", ["ppo=3"], "ppo: Input should be a valid dictionary"),
         ("gridworld", "paper", ["seed.value=3"], "'seed' is not a section"),
         ("gridworld", "smoke", ["ppo.lr"], "expected key=value"),

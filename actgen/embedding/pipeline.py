@@ -1,7 +1,9 @@
 """From action datasets to `embeddings.npz`: the embedder's whole job, without the bus.
 
 Handed an environment's actions (an `ActionSource`, which every `EnvSuite` is), it builds the
-datasets if they are missing, trains the chosen embedder on the training actions only, embeds every action, clusters the training embeddings, and writes, in the run directory:
+datasets if they are missing, trains the chosen embedder on the training actions only, embeds every
+action (or takes the env's ground-truth features, or draws random vectors), clusters the training
+embeddings, and writes, in the run directory:
 `splits.npz`, `embeddings.npz` (see `actgen.embedding.table`), `embedder/model.safetensors` with
 `embedder/model.json`, and `embedding_quality.json` (their paths: `actgen.runs.RunDir`).
 """
@@ -33,8 +35,14 @@ from actgen.runs import RunDir
 from actgen.splits import Splits
 
 
+RANDOM_STREAM = 7
+"""Spawn key of the random embeddings' draws, apart from the other streams of the run's seed."""
+
+
 class ActionSource(Protocol):
     """What the embedder needs to know of an environment's actions (`actgen.envs.suite.EnvSuite` has it all)."""
+
+    num_actions: int
 
     def check(self, run: RunConfig) -> None: ...
     def splits(self, run: RunConfig) -> Splits: ...
@@ -63,6 +71,8 @@ def build_embeddings(run: RunConfig, suite: ActionSource, run_dir: str | Path, p
     costs: dict[str, Any] = {}
     if run.embedding.method == "ground_truth":
         vectors = suite.ground_truth_features(run)
+    elif run.embedding.method == "random":
+        vectors = random_embeddings(suite.num_actions, run.embedding.action_dim, run.seed)
     else:
         suite.generate_datasets(run, run_dir, progress)
         costs["dataset_seconds"] = round(time.perf_counter() - started, 2)
@@ -90,6 +100,11 @@ def build_embeddings(run: RunConfig, suite: ActionSource, run_dir: str | Path, p
     if progress:
         print(_summary(report))
     return table
+
+
+def random_embeddings(num_actions: int, dim: int, seed: int) -> np.ndarray:
+    """A standard Gaussian vector of `dim` per action, the same for the same seed: float32 [A, dim]."""
+    return np.random.default_rng([seed, RANDOM_STREAM]).standard_normal((num_actions, dim)).astype(np.float32)
 
 
 def _learn(run: RunConfig, suite: ActionSource, dataset: ActionDataset, splits: Splits, files: RunDir, progress: bool) -> tuple[np.ndarray, TrainingReport]:
@@ -132,7 +147,7 @@ def _save_model(model: torch.nn.Module, files: RunDir, description: dict[str, An
 def _finished_embeddings(run: RunConfig, suite: ActionSource, files: RunDir) -> EmbeddingTable | None:
     """The embeddings in the run directory if they were made by a learned embedder with these settings."""
     description = files.embedder_description
-    if run.embedding.method == "ground_truth" or not description.exists() or not files.embeddings.exists():
+    if not run.embedding.learned or not description.exists() or not files.embeddings.exists():
         return None
     saved = json.loads(description.read_text())
     if saved.get("fingerprint") != _fingerprint(run, suite.dataset(run, files.path)) or saved["embedding"]["epochs"] != run.embedding.epochs:

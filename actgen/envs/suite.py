@@ -79,7 +79,7 @@ class EnvSuite(ABC):
 
     def check(self, run: RunConfig) -> None:
         """Refuse at once, in one line, a run that cannot work in this env, before anything is built."""
-        if run.embedding.method != "ground_truth" and not self.has_learned_embedder(run):
+        if run.embedding.learned and not self.has_learned_embedder(run):
             raise UserError(f"{self.name} has no learned action embedder; use --set embedding.method=ground_truth")
 
     def sample_codec(self, run: RunConfig, dataset: ActionDataset, train_ids: np.ndarray) -> SampleCodec:

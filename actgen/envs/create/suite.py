@@ -41,7 +41,7 @@ class CreateSuite(EnvSuite):
         return run.create.embedding_input == "state"
 
     def check(self, run: RunConfig) -> None:
-        if run.embedding.method != "ground_truth" and not self.has_learned_embedder(run):
+        if run.embedding.learned and not self.has_learned_embedder(run):
             raise UserError("a learned embedder of CREATE videos is not built yet; use --set create.embedding_input=state")
 
     def splits(self, run: RunConfig) -> Splits:
