@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import gymnasium as gym
+import numpy as np
 
 
 @dataclass(frozen=True)
@@ -33,6 +34,11 @@ class ActionHead:
             raise ValueError(f"bad action head: {self}")
         if self.params_may_depend_on_choice and not self.param_dim:
             raise ValueError("parameters that depend on the choice need parameters")
+
+    def own_params(self, params: np.ndarray) -> np.ndarray | None:
+        """The env's parameters [N, param_dim] of an agent's `params` [N, P >= param_dim] (the first
+        columns; a policy may add its own after them), or None where the env takes none."""
+        return params[:, : self.param_dim] if self.param_dim else None
 
     def choices(self, set_size: int) -> int:
         """How many choices a set of `set_size` actions offers (the stop choice included)."""

@@ -1,1 +1,1 @@
-"""Policies over available action sets: the utility policy of the paper (Eq. 2)."""
+"""Policies over available action sets: the utility policy of the paper (Eq. 2) and its baselines."""

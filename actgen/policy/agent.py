@@ -7,11 +7,11 @@ from collections.abc import Mapping
 import numpy as np
 import torch
 
-from actgen.policy.utility import UtilityPolicy, sample_actions
+from actgen.policy.baselines import Policy, sample_actions
 
 
 class Agent:
-    def __init__(self, policy: UtilityPolicy, embeddings: np.ndarray, device: torch.device, seed: int, deterministic: bool = False):
+    def __init__(self, policy: Policy, embeddings: np.ndarray, device: torch.device, seed: int, deterministic: bool = False):
         self.policy = policy.to(device).eval()
         self.embeddings = torch.as_tensor(embeddings, device=device)
         self.device = device
@@ -26,7 +26,8 @@ class Agent:
 
     @torch.no_grad()
     def act(self, obs: np.ndarray, action_sets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(choice [N], params [N, P], log-probability [N]) for observations [N, ...] and sets [N, K]."""
+        """(choice [N], params [N, P], log-probability [N]) for observations [N, ...] and sets [N, K];
+        P is the policy's `param_width` (the env's parameters first, `ActionHead.own_params`)."""
         if self._keys is None:
             self._keys = self.policy.action_keys(self.embeddings)
         output = self.policy(torch.as_tensor(obs, device=self.device), torch.as_tensor(action_sets, device=self.device), self._keys)

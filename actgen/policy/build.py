@@ -8,6 +8,7 @@ from actgen.config import RunConfig
 from actgen.embedding.table import EmbeddingTable
 from actgen.envs.spec import EnvSpec
 from actgen.errors import UserError
+from actgen.policy.baselines import DistancePolicy, NearestNeighbourPolicy, Policy
 from actgen.policy.utility import UtilityPolicy, takes_onehot
 
 STD_FLOOR = 1e-6
@@ -23,9 +24,14 @@ def policy_embeddings(run: RunConfig, table: EmbeddingTable) -> np.ndarray:
     return ((vectors - train.mean(axis=0)) / (train.std(axis=0) + STD_FLOOR)).astype(np.float32)
 
 
-def make_policy(run: RunConfig, spec: EnvSpec, embedding_dim: int) -> UtilityPolicy:
-    """The policy `run` trains in the env `spec` describes, over embeddings of `embedding_dim`."""
+POLICIES: dict[str, type[Policy]] = {"utility": UtilityPolicy, "nearest": NearestNeighbourPolicy, "distance": DistancePolicy}
+"""The policy of each `policy.kind`."""
+
+
+def make_policy(run: RunConfig, spec: EnvSpec, embedding_dim: int) -> Policy:
+    """The policy `run` trains (of `policy.kind`) in the env `spec` describes, over embeddings of `embedding_dim`."""
     space = spec.observation_space
     if run.policy.observation_encoding == "onehot" and not takes_onehot(space):
         raise UserError(f"policy.observation_encoding=onehot needs observations of integer codes; {spec.name} observes {space}")
-    return UtilityPolicy(space, embedding_dim, run.policy, spec.head, normalize_observations=run.ppo.normalize_observations, seed=run.seed)
+    policy = POLICIES[run.policy.kind]
+    return policy(space, embedding_dim, run.policy, spec.head, normalize_observations=run.ppo.normalize_observations, seed=run.seed)

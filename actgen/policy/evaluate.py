@@ -44,7 +44,7 @@ def evaluate(agent: Agent, env: VectorEnv, episodes: int, seed: int) -> EvalResu
     obs = env.reset(seed)
     while min(len(s) for s in scores) < per_env:
         choice, params, _ = agent.act(obs, env.action_sets)
-        result = env.step(choice, params if env.head.param_dim else None)
+        result = env.step(choice, env.head.own_params(params))
         for episode in result.episodes:
             if len(scores[episode.env_index]) < per_env:
                 scores[episode.env_index].append(episode.score)

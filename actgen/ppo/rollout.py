@@ -17,7 +17,8 @@ import numpy as np
 from actgen.envs.vector import EpisodeSummary, VectorEnv
 
 Act = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
-"""(observations [N, ...], action sets [N, K]) -> (choice [N], params [N, P], log-probability [N])."""
+"""(observations [N, ...], action sets [N, K]) -> (choice [N], params [N, P], log-probability [N]);
+the env's parameters are the first columns of `params` (`ActionHead.own_params`)."""
 
 
 @dataclass
@@ -68,7 +69,7 @@ class RolloutCollector:
         env, steps = self.env, self.steps
         obs = np.empty((steps, *self.obs.shape), dtype=self.obs.dtype)
         choice = np.empty((steps, env.num_envs), dtype=np.int64)
-        params = np.empty((steps, env.num_envs, env.head.param_dim), dtype=np.float32)
+        params: list[np.ndarray] = []
         logp = np.empty((steps, env.num_envs), dtype=np.float32)
         reward = np.empty((steps, env.num_envs), dtype=np.float32)
         terminated = np.empty((steps, env.num_envs), dtype=bool)
@@ -80,8 +81,9 @@ class RolloutCollector:
         for t in range(steps):
             obs[t] = self.obs
             set_index[t] = current
-            choice[t], params[t], logp[t] = act(self.obs, env.action_sets)
-            result = env.step(choice[t], params[t] if env.head.param_dim else None)
+            choice[t], step_params, logp[t] = act(self.obs, env.action_sets)
+            params.append(step_params)
+            result = env.step(choice[t], env.head.own_params(step_params))
             reward[t], terminated[t], truncated[t] = result.reward, result.terminated, result.truncated
             truncated_obs.extend(result.final_obs[result.truncated])
             for episode in result.episodes:
@@ -100,7 +102,7 @@ class RolloutCollector:
             set_table=np.stack(table),
             set_index=set_index,
             choice=choice,
-            params=params,
+            params=np.stack(params).astype(np.float32, copy=False),
             logp=logp,
             reward=reward,
             terminated=terminated,

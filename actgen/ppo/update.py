@@ -8,7 +8,8 @@ import torch
 from torch import nn
 
 from actgen.config import PPOConfig
-from actgen.policy.utility import UtilityPolicy, log_prob_and_entropy
+from actgen.policy.baselines import log_prob_and_entropy
+from actgen.policy.utility import UtilityPolicy
 
 
 @dataclass

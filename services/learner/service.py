@@ -118,7 +118,7 @@ class LearnerService:
             incarnation=self.incarnation,
             rollout_shape=(self.run_config.ppo.rollout_steps, self.run_config.actor.envs_per_actor),
             stop_choice=self.spec.head.stop_choice,
-            param_dim=self.spec.head.param_dim,
+            param_dim=self.learner.policy.param_width,
         )
 
     def _publish_weights(self) -> None:

@@ -1,0 +1,195 @@
+"""The baselines, each one setting away: random embeddings; the nearest-neighbour policy (a Gaussian
+point, the nearest *available* action, the point's log-density for PPO); the distance-based
+policy (minus squared distances as utilities); a PPO update for every policy kind; and the
+default utility policy unchanged, to the bit, by the heads added beside it."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from actgen.bus import schemas
+from actgen.bus.codec import Context, decode, encode
+from actgen.config import PolicyConfig
+from actgen.embedding.pipeline import build_embeddings, random_embeddings
+from actgen.envs.gridworld.suite import SUITE
+from actgen.envs.spec import ActionHead
+from actgen.policy.baselines import (
+    POINT_BOX, DistancePolicy, NearestNeighbourPolicy, PointOutput, log_prob_and_entropy, nearest_choice, sample_actions,
+)
+from actgen.policy.build import make_policy
+from actgen.policy.evaluate import SplitEvaluator
+from actgen.policy.utility import UtilityPolicy
+from actgen.ppo.learner import PPOLearner
+from rl_helpers import Actor, ground_truth_table, policy_for, smoke_config
+from test_policy import CONFIG, EMBEDDING_DIM, VECTOR_SPACE, inputs
+from test_policy import make_policy as make_test_utility_policy
+
+EMBEDDINGS = torch.tensor([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0], [3.0, 3.0], [-2.0, 0.0]])
+"""Five actions in a plane; the largest coordinate is 3, so the point's box is [-6, 6]²."""
+BOX = POINT_BOX * 3.0
+POINT = (0.9, 0.2)
+"""Nearest to action 1, which the set below leaves out; of the set, nearest to action 2."""
+SET = torch.tensor([[2, 3, 4]])
+SPACE = gym.spaces.Box(0, 3, shape=(4,), dtype=np.uint8)
+SMALL = PolicyConfig(hidden_dim=8)
+STD = 0.5
+
+
+def pointing(policy: NearestNeighbourPolicy | DistancePolicy, point: tuple[float, ...], std: float = STD) -> None:
+    """Make the policy output `point` (and, for the nearest-neighbour policy, standard deviation
+    `std` in every dimension) whatever the state."""
+    spread = [math.log(math.expm1(std - 1e-3))] * len(point) if isinstance(policy, NearestNeighbourPolicy) else []
+    with torch.no_grad():
+        policy.point_head.weight.zero_()
+        policy.point_head.bias.copy_(torch.tensor([*point, *spread]))
+
+
+def nearest_policy(head: ActionHead = ActionHead(), point: tuple[float, ...] = POINT) -> NearestNeighbourPolicy:
+    policy = NearestNeighbourPolicy(SPACE, 2, SMALL, head, normalize_observations=False, seed=0).eval()
+    pointing(policy, point)
+    return policy
+
+
+def observations(count: int = 1) -> torch.Tensor:
+    return torch.zeros((count, *SPACE.shape), dtype=torch.uint8)
+
+
+def test_nearest_neighbour_takes_the_nearest_available_action_not_a_nearer_unavailable_one():
+    assert int(nearest_choice(torch.tensor([POINT]), EMBEDDINGS[SET])) == 0
+    assert int(nearest_choice(torch.tensor([POINT]), EMBEDDINGS[torch.tensor([[4, 3, 1, 2]])])) == 2
+    policy = nearest_policy()
+    output = policy(observations(), SET, policy.action_keys(EMBEDDINGS))
+    choice, params, _ = sample_actions(output, np.random.default_rng(0), deterministic=True)
+    assert SET[0, choice[0]] == 2
+    np.testing.assert_allclose(params, [np.array(POINT) / BOX], rtol=1e-6)
+
+
+def test_a_drawn_point_takes_its_own_nearest_available_action():
+    policy = nearest_policy()
+    output = policy(observations(64), SET.expand(64, -1), policy.action_keys(EMBEDDINGS))
+    choice, params, _ = sample_actions(output, np.random.default_rng(1))
+    points = params * BOX
+    by_hand = [min(range(3), key=lambda k: float(((EMBEDDINGS[SET[0, k]] - torch.tensor(p)) ** 2).sum())) for p in points]
+    np.testing.assert_array_equal(choice, by_hand)
+    assert len(set(choice.tolist())) > 1
+
+
+def test_nearest_neighbour_log_probability_and_entropy_are_the_gaussian_points_by_hand():
+    policy = nearest_policy()
+    output = policy(observations(), SET, policy.action_keys(EMBEDDINGS))
+    drawn = np.array([POINT[0] + STD, POINT[1] - STD])  # one standard deviation off in each dimension
+    params = torch.tensor(drawn[None] / BOX, dtype=torch.float32)
+    with torch.no_grad():
+        log_prob, entropy = log_prob_and_entropy(output, torch.tensor([0]), params, continuous_entropy_coef=0.1)
+    one_dimension = -0.5 - math.log(STD) - 0.5 * math.log(2 * math.pi)
+    assert float(log_prob) == pytest.approx(2 * one_dimension, abs=1e-5)
+    assert float(entropy) == pytest.approx(2 * (0.5 * math.log(2 * math.pi * math.e) + math.log(STD)), abs=1e-5)
+
+
+@pytest.mark.parametrize("head", [ActionHead(), ActionHead(param_dim=2, stop_choice=True)], ids=["plain", "params-and-stop"])
+def test_the_recorded_log_probability_is_the_one_the_update_recomputes(head):
+    policy = nearest_policy(head, point=(0.5, 0.5))
+    sets = torch.tensor([[0, 1, 2, 3]] * 32)
+    output = policy(observations(32), sets, policy.action_keys(EMBEDDINGS))
+    choice, params, logp = sample_actions(output, np.random.default_rng(2))
+    assert params.shape == (32, head.param_dim + 2) and np.abs(params).max() <= 1.0
+    recomputed, _ = log_prob_and_entropy(output, torch.as_tensor(choice), torch.as_tensor(params), 0.1)
+    np.testing.assert_allclose(logp, recomputed.detach().numpy(), rtol=1e-5, atol=1e-5)
+    if head.stop_choice:
+        stops = choice == 4
+        assert 0 < stops.sum() < 32, "the stop choice starts at 1 in K + 1 = 5"
+
+
+def test_distance_based_utilities_are_minus_the_squared_distances_by_hand():
+    policy = DistancePolicy(SPACE, 2, SMALL, normalize_observations=False, seed=0)
+    pointing(policy, POINT)
+    sets = torch.tensor([[1, 2, 3]])
+    logits = policy(observations(), sets, policy.action_keys(EMBEDDINGS)).logits
+    np.testing.assert_allclose(logits.detach().numpy(), [[-(0.1**2 + 0.2**2), -(0.9**2 + 0.8**2), -(2.1**2 + 2.8**2)]], rtol=1e-6)
+
+
+def test_random_embeddings_are_seeded_gaussians_of_the_configured_size(tmp_path):
+    first = random_embeddings(1024, 16, seed=3)
+    assert first.shape == (1024, 16) and first.dtype == np.float32
+    np.testing.assert_array_equal(first, random_embeddings(1024, 16, seed=3))
+    assert not np.array_equal(first, random_embeddings(1024, 16, seed=4))
+    assert abs(float(first.mean())) < 0.05 and float(first.std()) == pytest.approx(1.0, abs=0.05)
+    run = smoke_config("embedding.method=random", "embedding.action_dim=6")
+    table = build_embeddings(run, SUITE, tmp_path, progress=False)
+    assert (table.method, table.dim, len(table.vectors)) == ("random", 6, SUITE.num_actions)
+    np.testing.assert_array_equal(table.vectors, random_embeddings(SUITE.num_actions, 6, run.seed))
+
+
+@pytest.fixture(scope="module")
+def table():
+    return ground_truth_table(smoke_config())
+
+
+@pytest.mark.parametrize("kind, policy_class", [("utility", UtilityPolicy), ("nearest", NearestNeighbourPolicy), ("distance", DistancePolicy)])
+def test_a_ppo_update_runs_for_every_policy_kind(kind, policy_class, table):
+    run = smoke_config(f"policy.kind={kind}", "ppo.epochs=1", "ppo.minibatches=1", "ppo.rollout_steps=16", "actor.envs_per_actor=4")
+    policy = policy_for(run, table)
+    assert isinstance(policy, policy_class) and run.method == f"ground-truth-{kind}"
+    learner = PPOLearner(policy, torch.from_numpy(np.array(table.vectors)), run, torch.device("cpu"))
+    before = {name: tensor.copy() for name, tensor in learner.weights().items()}
+    rollout, _ = Actor(run, table).collect()
+    assert rollout.params.shape == (16, 4, policy.param_width)
+    body = decode(encode(schemas.ROLLOUT, {**rollout.to_body(), "incarnation": "i"}), schemas.ROLLOUT, Context(param_dim=policy.param_width))
+    learner.offer(rollout.from_body(body))
+    stats = learner.update().stats
+    assert learner.version == 1 and all(math.isfinite(value) for value in stats.values())
+    assert stats["approx_kl"] == pytest.approx(0.0, abs=1e-3), "the recorded log-probabilities are the policy's own"
+    assert any(not np.array_equal(before[name], tensor) for name, tensor in learner.weights().items())
+
+
+def test_nearest_neighbour_evaluation_takes_actions_of_the_evaluated_split_only(table):
+    run = smoke_config("policy.kind=nearest", "evaluator.envs=2")
+    evaluator = SplitEvaluator(run, table)
+    env = evaluator.make_env("test", 2)
+    obs = env.reset(0)
+    choice, _, _ = evaluator.agent.act(obs, env.action_sets)
+    chosen = env.action_sets[np.arange(2), choice]
+    assert set(chosen.tolist()) <= set(table.splits.test.tolist())
+    result = evaluator(evaluator.policy_tensors(), "test", 4)
+    assert result.episodes == 4 and 0.0 <= result.score <= 1.0
+
+
+def digest(tensors: dict[str, torch.Tensor] | list[tuple[str, torch.Tensor]]) -> str:
+    """A short digest of named tensors' exact bytes."""
+    hashed = hashlib.sha256()
+    for name, tensor in (tensors.items() if isinstance(tensors, dict) else tensors):
+        hashed.update(name.encode())
+        hashed.update(tensor.detach().contiguous().numpy().tobytes())
+    return hashed.hexdigest()[:16]
+
+
+def test_the_default_utility_policy_is_unchanged_to_the_bit(table):
+    """Digests recorded before the baselines were added: the same parameters, created in the same
+    order from the same generator, and the same outputs."""
+    heads = UtilityPolicy(VECTOR_SPACE, EMBEDDING_DIM, CONFIG, ActionHead(param_dim=2, stop_choice=True), seed=3)
+    assert digest(heads.state_dict()) == "380e3b90bbe3bf58"
+    run = smoke_config()
+    assert digest(make_policy(run, SUITE.spec(run), table.dim).state_dict()) == "7d929f1cc1e7508d"
+    policy = make_test_utility_policy(param_dim=2, stop_choice=True, seed=3)
+    obs, sets, embeddings = inputs()
+    with torch.no_grad():
+        output = policy(obs, sets, policy.action_keys(embeddings))
+    outputs = [("logits", output.logits), ("value", output.value), ("a", output.params.concentration1), ("b", output.params.concentration0)]
+    assert digest(outputs) == "d0fe442ed44e22a5"
+
+
+def test_point_policies_share_the_encoders_and_critic_of_the_utility_policy():
+    utility = UtilityPolicy(VECTOR_SPACE, EMBEDDING_DIM, CONFIG, seed=5)
+    for policy in (NearestNeighbourPolicy(VECTOR_SPACE, EMBEDDING_DIM, CONFIG, seed=5), DistancePolicy(VECTOR_SPACE, EMBEDDING_DIM, CONFIG, seed=5)):
+        shared = {name: tensor for name, tensor in policy.state_dict().items() if not name.startswith("point_head")}
+        assert digest(shared) == digest({name: utility.state_dict()[name] for name in shared})
+        assert isinstance(policy.point_head, nn.Linear)
+    output = NearestNeighbourPolicy(VECTOR_SPACE, EMBEDDING_DIM, CONFIG, seed=5)(*inputs()[:2], inputs()[2])
+    assert isinstance(output, PointOutput) and output.point.loc.shape == (len(output.value), EMBEDDING_DIM)
