@@ -109,3 +109,19 @@ def test_assignment_is_validated_too():
     run = load_config("gridworld", "smoke")
     with pytest.raises(ValueError):
         run.ppo.lr = "fast"
+
+
+@pytest.mark.parametrize(
+    "env, preset, overrides, method",
+    [
+        ("gridworld", "smoke", [], "hvae-utility"),
+        ("gridworld", "local", [], "hvae-utility"),  # the preset's own `moves` encoding and uniform sets are no ablation
+        ("gridworld", "local", ["gridworld.encoding=onehot"], "hvae-onehot-utility"),
+        ("gridworld", "smoke", ["gridworld.encoding=xy", "sampling.mode=fixed", "ppo.entropy_coef=0"], "hvae-xy-utility-fixed-no-entropy"),
+        ("gridworld", "smoke", ["embedding.method=vae", "policy.kind=distance"], "vae-distance"),
+        ("gridworld", "smoke", ["embedding.method=random", "gridworld.encoding=xy", "policy.kind=nearest"], "random-nearest"),
+        ("recommender", "local", ["embedding.method=ground_truth"], "ground-truth-utility"),
+    ],
+)
+def test_the_method_names_the_representation_the_policy_and_the_ablations_of_the_preset(env, preset, overrides, method):
+    assert load_config(env, preset, overrides).method == method
