@@ -72,7 +72,7 @@ def test_integers_are_accepted_where_floats_are_expected():
         ("gridworld", "smoke", ["evaluator.final_episodes=0"], "evaluator.final_episodes: Input should be greater than 0"),
         ("gridworld", "smoke", ["ppo.lr=fast"], "ppo.lr: Input should be a valid number"),
         ("gridworld", "smoke", ["ppo.epochs=2.5"], "ppo.epochs: Input should be a valid integer"),
-        ("gridworld", "smoke", ["embedding.method=magic"], "embedding.method: Input should be 'hvae', 'vae' or 'ground_truth'"),
+        ("gridworld", "smoke", ["embedding.method=magic"], "embedding.method: Input should be 'hvae', 'vae', 'ground_truth' or 'random'"),
         ("gridworld", "smoke", ["ppo=3"], "ppo: Input should be a valid dictionary"),
         ("gridworld", "paper", ["seed.value=3"], "'seed' is not a section"),
         ("gridworld", "smoke", ["ppo.lr"], "expected key=value"),
@@ -119,3 +119,19 @@ def test_assignment_is_validated_too():
     run = load_config("gridworld", "smoke")
     with pytest.raises(ValueError):
         run.ppo.lr = "fast"
+
+
+@pytest.mark.parametrize(
+    "env, preset, overrides, method",
+    [
+        ("gridworld", "smoke", [], "hvae-utility"),
+        ("gridworld", "local", [], "hvae-utility"),  # the preset's own `moves` encoding and uniform sets are no ablation
+        ("gridworld", "local", ["gridworld.encoding=onehot"], "hvae-onehot-utility"),
+        ("gridworld", "smoke", ["gridworld.encoding=xy", "sampling.mode=fixed", "ppo.entropy_coef=0"], "hvae-xy-utility-fixed-no-entropy"),
+        ("gridworld", "smoke", ["embedding.method=vae", "policy.kind=distance"], "vae-distance"),
+        ("gridworld", "smoke", ["embedding.method=random", "gridworld.encoding=xy", "policy.kind=nearest"], "random-nearest"),
+        ("recommender", "local", ["embedding.method=ground_truth"], "ground-truth-utility"),
+    ],
+)
+def test_the_method_names_the_representation_the_policy_and_the_ablations_of_the_preset(env, preset, overrides, method):
+    assert load_config(env, preset, overrides).method == method

@@ -9,7 +9,8 @@ import torch
 from torch import nn
 
 from actgen.config import PPOConfig
-from actgen.policy.utility import PolicyOutput, UtilityPolicy, log_prob_and_entropy
+from actgen.policy.baselines import log_prob_and_entropy
+from actgen.policy.utility import PolicyOutput, UtilityPolicy
 
 
 @dataclass

@@ -107,7 +107,7 @@ class LearnerService:
             set_size=self.spec.set_size,
             allowed_actions=self.training_actions,
             stop_choice=self.spec.head.stop_choice,
-            param_dim=self.spec.head.param_dim,
+            param_dim=self.learner.policy.param_width,
         )
 
     def _publish_weights(self) -> None:
