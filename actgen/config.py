@@ -25,7 +25,8 @@ from actgen.section import Section
 PRESETS = ("smoke", "local", "paper")
 EMBEDDER_INPUT_FIELDS = ("encoding", "embedding_input")
 """Fields of env sections that choose what a learned embedder reads (the grid world's cell
-encoding, CREATE's states or videos): a value other than the default names a method variant."""
+encoding, CREATE's states or videos): a value other than the paper's (the default) is named in the
+method, whatever the preset, so that an easier input is never shown under the paper's name."""
 
 Fraction = Annotated[float, Field(ge=0, le=1)]
 """A float from 0 to 1, both included."""
@@ -262,22 +263,23 @@ class RunSettings(Section):
 
     @property
     def method(self) -> str:
-        """The method's name in results: the action representation, the policy, then the
-        ablations this run makes to its preset (`hvae-utility`, `random-nearest`,
-        `hvae-xy-utility-fixed-no-entropy`)."""
+        """The method's name in results: the action representation (with the embedder's input where
+        it is not the paper's), the policy, then the ablations this run makes to its preset
+        (`hvae-utility`, `hvae-moves-utility`, `random-nearest`, `hvae-xy-utility-fixed-no-entropy`)."""
         preset = _reference_config(self.env, self.preset)
-        parts = [self.embedding.method.replace("_", "-"), *self._embedder_input(preset), self.policy.kind]
+        parts = [self.embedding.method.replace("_", "-"), *self._embedder_input(), self.policy.kind]
         if self.sampling.mode != preset.sampling.mode:
             parts.append(self.sampling.mode)
         if self.ppo.entropy_coef == 0 and preset.ppo.entropy_coef != 0:
             parts.append("no-entropy")
         return "-".join(parts)
 
-    def _embedder_input(self, preset: RunSettings) -> list[str]:
-        """The env's choice of what a learned embedder reads, where the run changes its preset's."""
+    def _embedder_input(self) -> list[str]:
+        """The env's choice of what a learned embedder reads, where it is not the paper's."""
         if not self.embedding.learned:
             return []
-        section, reference = self.env_section(), preset.env_section()
+        section = self.env_section()
+        reference = type(section)()
         return [str(getattr(section, name)) for name in EMBEDDER_INPUT_FIELDS
                 if name in type(section).model_fields and getattr(section, name) != getattr(reference, name)]
 

@@ -125,13 +125,15 @@ def test_assignment_is_validated_too():
     "env, preset, overrides, method",
     [
         ("gridworld", "smoke", [], "hvae-utility"),
-        ("gridworld", "local", [], "hvae-utility"),  # the preset's own `moves` encoding and uniform sets are no ablation
-        ("gridworld", "local", ["gridworld.encoding=onehot"], "hvae-onehot-utility"),
+        # the input is named where it is not the paper's (one-hot cells), whatever the preset;
+        # the local preset's uniform sets are its own setting, no ablation
+        ("gridworld", "local", [], "hvae-moves-utility"),
+        ("gridworld", "local", ["gridworld.encoding=onehot"], "hvae-utility"),
         ("gridworld", "smoke", ["gridworld.encoding=xy", "sampling.mode=fixed", "ppo.entropy_coef=0"], "hvae-xy-utility-fixed-no-entropy"),
         ("gridworld", "smoke", ["embedding.method=vae", "policy.kind=distance"], "vae-distance"),
         ("gridworld", "smoke", ["embedding.method=random", "gridworld.encoding=xy", "policy.kind=nearest"], "random-nearest"),
         ("recommender", "local", ["embedding.method=ground_truth"], "ground-truth-utility"),
     ],
 )
-def test_the_method_names_the_representation_the_policy_and_the_ablations_of_the_preset(env, preset, overrides, method):
+def test_the_method_names_the_representation_its_input_the_policy_and_the_ablations_of_the_preset(env, preset, overrides, method):
     assert load_config(env, preset, overrides).method == method

@@ -106,7 +106,7 @@ def test_report_table_holds_each_seed_their_mean_and_the_papers_numbers(runs, tm
     half = 12.706 * 0.03 * math.sqrt(2) / math.sqrt(2)
     assert mean[4] == "mean of 2"
     assert mean[9] == f"**0.730** ± {half:.3f} (sd {0.03 * math.sqrt(2):.3f})"
-    assert mean[10:] == ["0.7", "0.9"]  # the paper's test and train scores for the grid world
+    assert mean[10:] == ["0.73", ""]  # the paper's one-hot HVAE (the smoke preset reads one-hot cells); no train score for it
     assert load_targets()["source"] in table
 
 
