@@ -12,6 +12,7 @@ import pytest
 from actgen.bus import schemas
 from actgen.bus.codec import Schema, decode, encode
 from actgen.embedding.table import EmbeddingTable
+from actgen.policy.evaluate import EvalReport, EvalResult
 from actgen.ppo.rollout import EpisodeReport, Rollout
 from actgen.ppo.weights import PolicyWeights
 from rl_helpers import LEARNER_START, Actor, ground_truth_table, policy_for, policy_tensors, smoke_config
@@ -71,3 +72,11 @@ def test_policy_weights_round_trip_with_every_tensor(sent):
     assert received.final and received.tensors.keys() == sent["weights"].tensors.keys()
     assert_same(received, sent["weights"])
 
+
+
+def test_an_eval_report_round_trips_with_the_evaluation_it_reports():
+    result = EvalResult(episodes=64, score=0.25, ci95=0.1, episode_return=0.2, low=0.16, high=0.37, interval="wilson")
+    sent = EvalReport.of("val", "validation", 12, "success", result)
+    received = EvalReport.from_body(through_the_bus(schemas.EVAL, sent.to_body()))
+    assert (received.split, received.version, received.score, received.episodes) == ("val", 12, 0.25, 64)
+    assert_same(received, sent)

@@ -15,6 +15,7 @@ from typing import Literal
 import numpy as np
 import torch
 
+from actgen.bus.message import FlatMessage
 from actgen.config import RunConfig
 from actgen.embedding.table import EmbeddingTable
 from actgen.envs.action_sets import UniformSets
@@ -60,6 +61,25 @@ def normal_interval(scores: np.ndarray, z: float = Z_95) -> tuple[float, float]:
     spread = float(np.std(scores, ddof=1)) if len(scores) > 1 else 0.0
     half = z * spread / math.sqrt(len(scores))
     return mean - half, mean + half
+
+
+@dataclass(frozen=True)
+class EvalReport(FlatMessage):
+    """One evaluation of one split, as the evaluator announces it on the bus (`actgen.eval`)."""
+
+    split: str
+    phase: str
+    """"validation" (choosing the best version) or "final" (results.json)."""
+    version: int
+    metric: str
+    episodes: int
+    score: float
+    ci95: float
+    episode_return: float
+
+    @classmethod
+    def of(cls, split: str, phase: str, version: int, metric: str, result: EvalResult) -> EvalReport:
+        return cls(split, phase, version, metric, result.episodes, result.score, result.ci95, result.episode_return)
 
 
 def summarise(scores: np.ndarray, returns: np.ndarray, interval: IntervalKind = "normal") -> EvalResult:

@@ -13,7 +13,7 @@ from actgen.bus.codec import encode
 from actgen.bus.node import POLL_SECONDS, Node
 from actgen.config import RunConfig
 from actgen.envs.suite import get_suite
-from actgen.policy.evaluate import EvalResult, SplitEvaluator
+from actgen.policy.evaluate import EvalReport, EvalResult, SplitEvaluator
 from actgen.ppo.weights import PolicyWeights
 from actgen.runs import RunDir
 from actgen.splits import SPLIT_NAMES
@@ -84,9 +84,8 @@ class EvaluatorService:
         })
 
     def _publish(self, split: str, phase: str, version: int, result: EvalResult) -> None:
-        body = {"split": split, "phase": phase, "version": version, "metric": self.evaluate.suite.metric, "episodes": result.episodes,
-                "score": result.score, "ci95": result.ci95, "episode_return": result.episode_return}
-        self.node.publisher(self.node.keys.eval(split), reliable=True).put(encode(schemas.EVAL, body))
+        report = EvalReport.of(split, phase, version, self.evaluate.suite.metric, result)
+        self.node.publisher(self.node.keys.eval(split), reliable=True).put(encode(schemas.EVAL, report.to_body()))
         self.node.publish_metrics(version, {f"{split}/score": result.score, f"{split}/ci95": result.ci95})
 
 
