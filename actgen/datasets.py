@@ -29,6 +29,7 @@ from tqdm import tqdm
 
 from actgen.errors import UserError
 from actgen.fileio import atomic_save_npy, atomic_write_json
+from actgen.stages import advance
 
 FORMAT = "actgen-action-dataset"
 FORMAT_VERSION = 1
@@ -85,6 +86,7 @@ def generate(
     progress: bool = True,
 ) -> ActionDataset:
     """Write every missing chunk of the dataset in `directory` and return it, opened for reading.
+    Progress goes to `actgen.stages` (chunks done), which may stop the work between two chunks.
 
     `make_chunk` must be picklable (a module-level function, or a `functools.partial` of one)
     when `workers` > 1: chunks are then computed in that many spawned processes.
@@ -100,15 +102,20 @@ def generate(
         disable=not progress,
     )
     job = partial(_write_chunk, directory, manifest, make_chunk)
+    stage = f"{manifest.kind} dataset"
+    advance(stage, bar.n, manifest.chunks)
     with bar:
         if workers > 1 and len(missing) > 1:
+            # Leaving the pool's block on a stop terminates its workers.
             with multiprocessing.get_context("spawn").Pool(min(workers, len(missing))) as pool:
                 for _ in pool.imap_unordered(job, missing):
                     bar.update()
+                    advance(stage, bar.n, manifest.chunks)
         else:
             for chunk in missing:
                 job(chunk)
                 bar.update()
+                advance(stage, bar.n, manifest.chunks)
     return ActionDataset(directory)
 
 

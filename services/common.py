@@ -3,9 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import ctypes
 import logging
+import os
 import signal
+import sys
+import time
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 from pathlib import Path
 from typing import Protocol
 
@@ -21,6 +26,12 @@ from actgen.embedding.table import EmbeddingTable
 from actgen.errors import reports_user_errors
 from actgen.ppo.weights import PolicyWeights
 from actgen.runs import RunDir
+from actgen.stages import watching
+
+LAUNCHER_PID_VARIABLE = "ACTGEN_LAUNCHER_PID"
+"""Set by the launcher in the environment of each service it starts: that service ends with it."""
+PR_SET_PDEATHSIG = 1
+STAGE_METRICS_EVERY_SECONDS = 1.0
 
 
 class Service(Protocol):
@@ -57,11 +68,50 @@ def _serve(name: str, make: ServiceFactory, threads: Callable[[RunConfig], int],
         node.stop_with("launcher", run.supervision.absence_grace_seconds)
         for signum in (signal.SIGTERM, signal.SIGINT):
             signal.signal(signum, lambda *_: node.request_stop())
+        if not end_with_launcher():
+            node.request_stop()
         try:
             make(node, run, run_dir, args.instance).run()
         finally:
             node.close()
     return 0
+
+
+def end_with_launcher() -> bool:
+    """In a process the launcher started: have the kernel send it SIGTERM when the launcher dies,
+    even by SIGKILL (Linux). False if the launcher has died already."""
+    launcher = os.environ.get(LAUNCHER_PID_VARIABLE)
+    if launcher is None:
+        return True
+    if sys.platform.startswith("linux"):
+        ctypes.CDLL(None, use_errno=True).prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+    return os.getppid() == int(launcher)
+
+
+class StageMetrics:
+    """Publishes how far a service got in long library work (`actgen.stages`) as its metrics
+    `stage/<prefix><stage>/done` and `.../total`, at most once a second and whenever a stage
+    starts or ends: the launcher relays them to its console."""
+
+    def __init__(self, node: Node, step: int = 0, prefix: str = ""):
+        self.node, self.step, self.prefix = node, step, prefix
+        self._stage: str | None = None
+        self._published_at = -float("inf")
+
+    def __call__(self, stage: str, done: int, total: int) -> None:
+        now = time.monotonic()
+        boundary = stage != self._stage or done in (0, total)
+        if not boundary and now - self._published_at < STAGE_METRICS_EVERY_SECONDS:
+            return
+        self._stage, self._published_at = stage, now
+        name = "stage/" + (self.prefix + stage).replace(" ", "_")
+        self.node.publish_metrics(self.step, {f"{name}/done": float(done), f"{name}/total": float(total)})
+
+
+def stoppable(node: Node, progress: StageMetrics | None = None) -> AbstractContextManager[None]:
+    """A block in which long library work stops (raising `actgen.stages.StopRequested`) once the
+    node is asked to stop, and publishes its progress through `progress` if given."""
+    return watching(node.check_stop, progress)
 
 
 def fetch_embeddings(node: Node, num_actions: int) -> EmbeddingTable | None:

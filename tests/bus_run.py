@@ -48,11 +48,11 @@ class RunUnderTest:
     session of the test's own on the launcher's router (metrics by service, liveliness tokens).
     `finish` goes through deploy/control.sh, as a user's would."""
 
-    def __init__(self, run_dir: Path, overrides: tuple[str, ...], preset: str = "smoke"):
+    def __init__(self, run_dir: Path, overrides: tuple[str, ...], preset: str = "smoke", options: tuple[str, ...] = ("--quiet",)):
         self.run_dir = RunDir(run_dir)
         self.keys = Keys(self.run_dir.run_id)
         self.output_file = run_dir.parent / f"{run_dir.name}.launcher.out"
-        command = [sys.executable, "-m", "services.launch", "--preset", preset, "--run", str(run_dir), "--quiet"]
+        command = [sys.executable, "-m", "services.launch", "--preset", preset, "--run", str(run_dir), *options]
         command += [part for override in overrides for part in ("--set", override)]
         with open(self.output_file, "wb") as output:
             self.launcher = subprocess.Popen(command, cwd=ROOT, stdout=output, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,

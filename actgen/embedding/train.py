@@ -16,6 +16,7 @@ from actgen.config import EmbeddingConfig
 from actgen.embedding.hvae import ElboTerms
 from actgen.errors import UserError
 from actgen.fileio import atomic_write_bytes
+from actgen.stages import advance, check_stop
 
 
 @dataclass
@@ -70,10 +71,15 @@ class EmbedderTrainer:
         return self.average.module if self.average is not None else self.model
 
     def run(self, progress: bool = True) -> TrainingReport:
+        """Train to `config.epochs`, from the checkpoint if there is one. Epochs done go to
+        `actgen.stages`, which may stop the training between two batches (the checkpoint holds
+        the last checkpointed epoch)."""
         self._resume()
         started, first_epoch = time.perf_counter(), self.epoch
         terms = None
-        with tqdm(total=self.config.epochs, initial=self.epoch, desc=f"{'hvae' if self.hierarchical else 'vae'} epochs", disable=not progress) as bar:
+        stage = f"{'hvae' if self.hierarchical else 'vae'} epochs"
+        advance(stage, self.epoch, self.config.epochs)
+        with tqdm(total=self.config.epochs, initial=self.epoch, desc=stage, disable=not progress) as bar:
             while self.epoch < self.config.epochs:
                 terms = self._train_epoch()
                 self.epoch += 1
@@ -81,6 +87,7 @@ class EmbedderTrainer:
                 bar.set_postfix(loss=f"{terms.loss().item():.3f}", recon=f"{terms.reconstruction.item():.3f}")
                 if self.epoch % self.config.checkpoint_every == 0 or self.epoch == self.config.epochs:
                     self._save_checkpoint()
+                advance(stage, self.epoch, self.config.epochs)
         seconds = time.perf_counter() - started
         batches = (self.epoch - first_epoch) * self.batches_per_epoch
         trajectories = batches * self.config.batch_actions * self.config.samples_per_action
@@ -101,6 +108,7 @@ class EmbedderTrainer:
         weight = reconstruction_weight(self.epoch)
         order = torch.randperm(self.data.shape[0], generator=self.generator, device=self.data.device)
         for batch in range(self.batches_per_epoch):
+            check_stop("embedder training")
             actions = order[batch * self.config.batch_actions : (batch + 1) * self.config.batch_actions]
             terms = self.model.elbo_terms(self._batch(actions), dataset_size=self.data.shape[1])
             self.optimizer.zero_grad(set_to_none=True)

@@ -16,6 +16,7 @@ from actgen.envs.suite import get_suite
 from actgen.envs.vector import VectorEnv
 from actgen.policy.agent import Agent
 from actgen.policy.build import make_policy, policy_embeddings
+from actgen.stages import advance
 
 Z_95 = 1.959964
 
@@ -37,7 +38,8 @@ def summarise(scores: np.ndarray, returns: np.ndarray) -> EvalResult:
 
 def evaluate(agent: Agent, env: VectorEnv, episodes: int, seed: int) -> EvalResult:
     """Run `episodes` episodes, the same number in every env of `env` (so that short episodes are
-    not over-represented), and summarise their scores."""
+    not over-represented), and summarise their scores. Episodes done go to `actgen.stages`, which
+    may stop the evaluation."""
     per_env = -(-episodes // env.num_envs)
     scores: list[list[float]] = [[] for _ in range(env.num_envs)]
     returns: list[list[float]] = [[] for _ in range(env.num_envs)]
@@ -49,6 +51,8 @@ def evaluate(agent: Agent, env: VectorEnv, episodes: int, seed: int) -> EvalResu
             if len(scores[episode.env_index]) < per_env:
                 scores[episode.env_index].append(episode.score)
                 returns[episode.env_index].append(episode.episode_return)
+        if result.episodes:
+            advance("evaluation episodes", sum(len(s) for s in scores), per_env * env.num_envs)
         obs = result.obs
     return summarise(_round_robin(scores, episodes), _round_robin(returns, episodes))
 

@@ -1,4 +1,6 @@
-"""Publishes the embeddings once they are built, and answers late joiners from a queryable."""
+"""Publishes the embeddings once they are built, and answers late joiners from a queryable.
+While it builds them, it publishes its progress (dataset chunks, epochs) as `stage/...` metrics
+and stops between two units of work when asked to."""
 
 from __future__ import annotations
 
@@ -13,6 +15,8 @@ from actgen.embedding.pipeline import build_embeddings
 from actgen.embedding.table import EmbeddingTable
 from actgen.envs.suite import get_suite
 from actgen.runs import RunDir
+from actgen.stages import StopRequested
+from services.common import StageMetrics, stoppable
 
 log = logging.getLogger("actgen.embedder")
 
@@ -27,7 +31,12 @@ class EmbedderService:
 
     def run(self) -> None:
         started = time.time()
-        table = build_embeddings(self.run_config, get_suite(self.run_config.env), self.run_dir.path, progress=False)
+        try:
+            with stoppable(self.node, StageMetrics(self.node)):
+                table = build_embeddings(self.run_config, get_suite(self.run_config.env), self.run_dir.path, progress=False)
+        except StopRequested as stopped:
+            log.info("%s; what was finished is kept and the next start resumes from it", stopped)
+            return
         saved = self.run_dir.embeddings
         log.info("embeddings %s (model %s)", "built" if saved.stat().st_mtime >= started else f"loaded from {saved}", table.model_id)
         payload = encode(schemas.EMBEDDINGS, table.to_body(self.run_config.env))

@@ -16,7 +16,8 @@ from actgen.policy.evaluate import EvalResult, SplitEvaluator
 from actgen.ppo.weights import PolicyWeights
 from actgen.runs import RunDir
 from actgen.splits import SPLIT_NAMES
-from services.common import LearnerWeights, fetch_embeddings
+from actgen.stages import StopRequested
+from services.common import LearnerWeights, StageMetrics, fetch_embeddings, stoppable
 
 FINAL_ORDER = ("test", "val", "train")
 
@@ -27,6 +28,14 @@ class EvaluatorService:
         self.started = time.time()
 
     def run(self) -> None:
+        """Evaluate until the final evaluation is written or a stop (which may come during an evaluation)."""
+        try:
+            with stoppable(self.node):
+                self._evaluate_until_final()
+        except StopRequested:
+            return
+
+    def _evaluate_until_final(self) -> None:
         run, node = self.run_config, self.node
         # Subscribed before anything else, so that no version due for validation (version 0
         # included) is published before this evaluator listens.
@@ -67,8 +76,10 @@ class EvaluatorService:
 
     def _final(self, env_steps: int) -> None:
         _, version, tensors = self.best
-        results = {name: self.evaluate(tensors, name, self.run_config.evaluator.final_episodes) for name in FINAL_ORDER}
+        results = {}
         for name in FINAL_ORDER:
+            with stoppable(self.node, StageMetrics(self.node, version, prefix=f"final {name} ")):
+                results[name] = self.evaluate(tensors, name, self.run_config.evaluator.final_episodes)
             self._publish(name, "final", version, results[name])
         run = self.run_config
         self.run_dir.write_results({

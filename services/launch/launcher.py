@@ -17,7 +17,6 @@ import sys
 import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Protocol
 
@@ -34,7 +33,9 @@ from services.actor.service import ActorService
 from services.common import Service
 from services.embedder.service import EmbedderService
 from services.evaluator.service import EvaluatorService
-from services.launch.supervise import RunFailed, ServiceProcess, Supervisor, describe_exit, last_line
+from services.launch.progress import RunProgress, Training
+from services.launch.stopping import end_leftovers_of_killed_launcher, interrupts_kill, launcher_environment
+from services.launch.supervise import RunFailed, ServiceProcess, Supervisor, describe_exit, log_tail
 from services.learner.service import LearnerService
 from services.recorder.service import RecorderService
 from services.viewer.service import ViewerService
@@ -48,14 +49,6 @@ READY_SECONDS = 120.0
 
 SERVICE_CLASSES = {"embedder": EmbedderService, "learner": LearnerService, "actor": ActorService, "evaluator": EvaluatorService,
                    "recorder": RecorderService, "viewer": ViewerService}
-
-
-@dataclass
-class Progress:
-    """What the launcher hears on the bus: the learner's latest metrics and validation scores."""
-
-    learner: dict[str, float] = field(default_factory=dict)
-    validations: list[tuple[int, float]] = field(default_factory=list)
 
 
 def say(message: str) -> None:
@@ -104,18 +97,20 @@ class Launcher:
         self.observers = observer_plan(record, view)
         self.run_id = self.run_dir.run_id
         self.endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
-        self.progress = Progress()
+        self.progress = Training()
 
     def start(self) -> dict:
         """Run to the end; the contents of results.json."""
         results = self.run_dir.results
         results.unlink(missing_ok=True)
+        if not self.in_process:
+            end_leftovers_of_killed_launcher(self.run_dir, STOP_GRACE_SECONDS, say)
         with open_session(router_bus(self.endpoint, self.run.bus.lease_ms)) as session:
             say(f"bus router at {self.endpoint}, run id {self.run_id}")
             node = Node(session, self.run_id, "launcher", "0")
             self.run_dir.write_launcher_address(self.endpoint)
             try:
-                self._follow_progress(node)
+                self._console = RunProgress(node, self.run, self.progress, self.quiet)
                 self._ready = {name: node.inbox(node.keys.metrics(name, "*"), schemas.METRICS, capacity=4, latest_only=True)
                                for name, _ in self.observers}
                 if self.in_process:
@@ -133,9 +128,12 @@ class Launcher:
         runner.start_observers(self.observers)
         try:
             self._wait_ready(runner.check)
-            runner.start_services(service_plan(self.run))
+            plan = service_plan(self.run)
+            say("starting " + ", ".join(name if name != "actor" else instance for name, instance in plan))
+            runner.start_services(plan)
             while not results.exists():
-                self._report()
+                self._console.poll()
+                node.publish_new_rejections(self._console.learner_version())
                 runner.check()
                 time.sleep(POLL_SECONDS)
                 check_control(node)
@@ -146,6 +144,8 @@ class Launcher:
     def _wait_ready(self, check: Callable[[], None]) -> None:
         """Wait for the first metrics of every observer, which each publishes once subscribed."""
         waiting = {name for name, _ in self.observers}
+        if waiting:
+            say(f"waiting for the {' and the '.join(sorted(waiting))} to subscribe")
         deadline = time.monotonic() + READY_SECONDS
         while True:
             waiting = {name for name in waiting if not self._ready[name].drain()}
@@ -155,30 +155,6 @@ class Launcher:
             if time.monotonic() > deadline:
                 raise UserError(f"{', '.join(sorted(waiting))} did not start within {READY_SECONDS:.0f} s; see {self.run_dir.logs_dir}")
             time.sleep(POLL_SECONDS)
-
-    def _follow_progress(self, node: Node) -> None:
-        self._node = node
-        self._metrics = node.inbox(node.keys.metrics("learner", "*"), schemas.METRICS, capacity=64, latest_only=True)
-        self._evals = node.inbox(node.keys.eval("val"), schemas.EVAL, capacity=256)
-        self._last_report = 0.0
-
-    def _report(self) -> None:
-        for _, body in self._metrics.drain():
-            self.progress.learner = body["values"] | {"version": float(body["step"])}
-        for _, body in self._evals.drain():
-            self.progress.validations.append((body["version"], body["score"]))
-        self._node.publish_new_rejections(int(self.progress.learner.get("version", 0)))
-        now = time.monotonic()
-        if self.quiet or now - self._last_report < 10.0 or not self.progress.learner:
-            return
-        self._last_report = now
-        learner = self.progress.learner
-        done = learner.get("env_steps", 0.0) / self.run.ppo.total_env_steps
-        line = f"[{done:6.1%}] version {int(learner['version'])}, {int(learner['env_steps']):,} env steps, {learner.get('steps_per_second', 0):,.0f} steps/s"
-        if self.progress.validations:
-            version, score = self.progress.validations[-1]
-            line += f", validation {score:.3f} at version {version}"
-        print(line, flush=True)
 
 
 class ServiceRunner(Protocol):
@@ -226,15 +202,17 @@ class ProcessRunner:
         for observer in self.observers:
             code = observer.process.poll()
             if code is not None and code != 0:
-                raise RunFailed(f"{observer.label} stopped ({describe_exit(code)}): {last_line(observer.log)}")
+                raise RunFailed(f"{observer.label} stopped ({describe_exit(code)}); the end of {observer.log}:\n{log_tail(observer.log)}")
         self.supervisor.check()
 
     def stop(self) -> None:
         """A stop on the control key; the services get STOP_GRACE_SECONDS to exit, the observers
-        (which leave once the services have gone) their linger time more."""
+        (which leave once the services have gone) their linger time more. An interrupt meanwhile
+        kills them all at once."""
         self.node.publisher(self.node.keys.control, reliable=True).put(encode(schemas.CONTROL, {"command": "stop", "reason": "run finished"}))
-        self._end(self.supervisor.services, STOP_GRACE_SECONDS)
-        self._end(self.observers, self.run.record.linger_seconds + STOP_GRACE_SECONDS)
+        with interrupts_kill(lambda: [*self.supervisor.services, *self.observers], say):
+            self._end(self.supervisor.services, STOP_GRACE_SECONDS)
+            self._end(self.observers, self.run.record.linger_seconds + STOP_GRACE_SECONDS)
 
     def finish(self) -> None:
         if self.supervisor.restart_counts():
@@ -244,21 +222,28 @@ class ProcessRunner:
         log = self.run_dir.log(name if name != "actor" else instance)
         command = [sys.executable, "-m", f"services.{name}", "--run", str(self.run_dir), "--instance", instance, "--connect", self.endpoint]
         with open(log, "ab") as stream:
-            process = subprocess.Popen(command, stdout=stream, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=os.environ | {"PYTHONUNBUFFERED": "1"})
+            process = subprocess.Popen(command, stdout=stream, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=launcher_environment())
         return ServiceProcess(name, instance, process, log)
 
     @staticmethod
     def _end(services: list[ServiceProcess], grace: float) -> None:
+        """Wait up to `grace` seconds for `services` to exit, then terminate, then kill, what is left."""
+        running = [service for service in services if service.process.poll() is None]
+        if not running:
+            return
+        say(f"stopping: waiting up to {grace:.0f} s for {', '.join(service.label for service in running)} to exit (interrupt again to kill them now)")
         deadline = time.monotonic() + grace
-        for service in services:
+        for service in running:
             try:
                 service.process.wait(timeout=max(0.1, deadline - time.monotonic()))
             except subprocess.TimeoutExpired:
+                say(f"{service.label} did not exit within {grace:.0f} s; terminating it")
                 service.process.terminate()
-        for service in services:
+        for service in running:
             try:
                 service.process.wait(timeout=5)
             except subprocess.TimeoutExpired:
+                say(f"{service.label} did not exit on SIGTERM; killing it")
                 service.process.kill()
                 service.process.wait()
 

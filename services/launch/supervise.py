@@ -18,6 +18,10 @@ from actgen.config import SupervisionConfig
 from actgen.errors import USER_ERROR_STATUS
 
 
+TAIL_LINES = 8
+"""Lines of a dead service's log that the launcher's message about it shows."""
+
+
 class RunFailed(Exception):
     """The run cannot go on: a service failed for good."""
 
@@ -112,23 +116,34 @@ class Supervisor:
         record.times = [t for t in record.times if now - t < self.config.restart_window_seconds]
         if len(record.times) >= self.config.max_restarts:
             raise RunFailed(f"{service.label} died ({describe_exit(code)}) after {len(record.times)} restarts within "
-                            f"{self.config.restart_window_seconds:.0f} s; see {service.log}")
+                            f"{self.config.restart_window_seconds:.0f} s; the end of {service.log}:\n{log_tail(service.log)}")
         delay = min(self.config.backoff_max_seconds, self.config.backoff_seconds * 2 ** len(record.times))
         record.times.append(now)
         record.total += 1
         record.due = now + delay
         self.say(f"{service.label} died ({describe_exit(code)}); restarting it in {delay:g} s "
-                 f"(restart {len(record.times)} of at most {self.config.max_restarts} within {self.config.restart_window_seconds:.0f} s)")
+                 f"(restart {len(record.times)} of at most {self.config.max_restarts} within {self.config.restart_window_seconds:.0f} s); "
+                 f"the end of {service.log}:\n{log_tail(service.log)}")
 
     def restart_counts(self) -> dict[str, int]:
         """Restarts of every service that was restarted at least once, over the whole run."""
         return {label: record.total for label, record in self.records.items() if record.total}
 
 
-def last_line(log: Path) -> str:
-    """The last line a service wrote to its log (its error message, when it stopped on one)."""
+def last_lines(log: Path, count: int) -> list[str]:
+    """The last `count` lines a service wrote to its log (its error message last, when it stopped on one)."""
     try:
         lines = log.read_text(errors="replace").strip().splitlines()
     except OSError:
-        return f"(no log at {log})"
-    return lines[-1] if lines else f"(empty log {log})"
+        return [f"(no log at {log})"]
+    return lines[-count:] if lines else [f"(empty log {log})"]
+
+
+def last_line(log: Path) -> str:
+    """The last line a service wrote to its log."""
+    return last_lines(log, 1)[0]
+
+
+def log_tail(log: Path) -> str:
+    """The last TAIL_LINES lines of a service's log, indented, to show under a message about it."""
+    return "\n".join(f"    | {line}" for line in last_lines(log, TAIL_LINES))
