@@ -103,19 +103,25 @@ def generate(
     )
     job = partial(_write_chunk, directory, manifest, make_chunk)
     stage = f"{manifest.kind} dataset"
-    advance(stage, bar.n, manifest.chunks)
+    done = manifest.chunks - len(missing)
+
+    def chunk_written() -> None:
+        nonlocal done
+        done += 1
+        bar.update()
+        advance(stage, done, manifest.chunks)
+
+    advance(stage, done, manifest.chunks)
     with bar:
         if workers > 1 and len(missing) > 1:
             # Leaving the pool's block on a stop terminates its workers.
             with multiprocessing.get_context("spawn").Pool(min(workers, len(missing))) as pool:
                 for _ in pool.imap_unordered(job, missing):
-                    bar.update()
-                    advance(stage, bar.n, manifest.chunks)
+                    chunk_written()
         else:
             for chunk in missing:
                 job(chunk)
-                bar.update()
-                advance(stage, bar.n, manifest.chunks)
+                chunk_written()
     return ActionDataset(directory)
 
 

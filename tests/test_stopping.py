@@ -20,7 +20,6 @@ from bus_run import POLL_SECONDS, WAIT_SECONDS, RunUnderTest, _children
 
 from actgen.datasets import dataset_exists
 from actgen.ppo.learner import load_checkpoint_state
-from services.launch.launcher import STOP_GRACE_SECONDS
 from services.launch.stopping import processes_started_by
 
 TRAINING_OVERRIDES = (
@@ -122,11 +121,10 @@ def test_a_second_interrupt_during_the_stop_kills_every_service_at_once(tmp_path
     os.kill(run.pid("actor", "actor-0"), signal.SIGSTOP)  # an actor that cannot exit by itself
     os.kill(run.launcher.pid, signal.SIGTERM)
     run.wait_for(lambda: "stopping: waiting" in run.output(), "the stop")
-    second = time.monotonic()
     os.kill(run.launcher.pid, signal.SIGINT)
     code, output = run.interrupted_exit()
-    assert time.monotonic() - second < STOP_GRACE_SECONDS, "the launcher waited for the hung actor instead of killing it"
     assert code == 130, output
+    assert "did not exit within" not in output, "the launcher waited out the grace for the hung actor instead of killing it"
     assert re.search(r"SIGINT during the stop: killing .*actor-0.* now", output), output
     assert eventually_none_left(run, timeout=0) == []
     assert checkpointed_version(run) >= 1
