@@ -3,16 +3,24 @@
 
 from __future__ import annotations
 
+import re
+import time
+
 import numpy as np
 import pytest
 import torch
 
-from actgen.config import EmbeddingConfig
+from actgen.bus import schemas
+from actgen.bus.codec import encode
+from actgen.bus.node import Node
+from actgen.bus.session import open_session
+from actgen.config import BusConfig, EmbeddingConfig, load_config
 from actgen.datasets import Manifest, dataset_exists, generate
 from actgen.embedding.hvae import ElboTerms
 from actgen.embedding.train import EmbedderTrainer
 from actgen.stages import StopRequested, advance, watching
-from services.launch.progress import Training, duration, stage_values
+from services.common import StageMetrics
+from services.launch.progress import RunProgress, Training, duration, stage_values
 from services.launch.supervise import log_tail
 
 
@@ -82,3 +90,32 @@ def test_a_dead_services_message_shows_the_end_of_its_log(tmp_path):
     log.write_text("".join(f"line {i}\n" for i in range(20)))
     assert log_tail(log).splitlines() == [f"    | line {i}" for i in range(12, 20)]
     assert log_tail(tmp_path / "missing.log") == f"    | (no log at {tmp_path / 'missing.log'})"
+
+
+def test_the_console_relays_the_embedders_stages_training_and_the_final_evaluation(capsys):
+    run = load_config("gridworld", "smoke")
+    with open_session(BusConfig()) as session:
+        nodes = launcher, embedder, learner, evaluator = [Node(session, "console-test", name, "0") for name in ("launcher", "embedder", "learner", "evaluator")]
+        console = RunProgress(launcher, run, Training(), quiet=False)
+        stages = StageMetrics(embedder)
+        for done in range(3):
+            stages("hvae epochs", done, 2)
+        embedder.publish_metrics(0, {"actions": 8.0, "dim": 4.0})
+        learner.publish_metrics(5, {"env_steps": float(run.ppo.total_env_steps), "steps_per_second": 900.0})
+        StageMetrics(evaluator, 5, prefix="final test ")("evaluation episodes", 64, 64)
+        final = {"split": "test", "phase": "final", "version": 5, "metric": "success", "episodes": 64, "score": 0.5, "ci95": 0.1, "episode_return": 1.0}
+        evaluator.publisher(evaluator.keys.eval("test"), reliable=True).put(encode(schemas.EVAL, final))
+        printed = ""
+        deadline = time.monotonic() + 30
+        while "over 64 episodes" not in printed and time.monotonic() < deadline:
+            console.poll()
+            printed += capsys.readouterr().out
+            time.sleep(0.01)
+        for node in nodes:
+            node.close()
+    lines = printed.splitlines()
+    assert lines[:3] == ["actgen: embedder: hvae epochs 0/2", "actgen: embedder: hvae epochs 2/2",
+                         "actgen: embedder: embeddings ready (8 actions, dimension 4); training starts"]
+    assert re.fullmatch(r"\[100\.0%\] version 5, 4,096 env steps, 900 steps/s, 0:0\d elapsed", lines[3])
+    assert set(lines[4:]) == {"actgen: final evaluation of version 5: test success 0.500 ± 0.100 over 64 episodes",
+                              "actgen: evaluator: final test evaluation episodes 64/64"}

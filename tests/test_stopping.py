@@ -125,7 +125,7 @@ def test_a_second_interrupt_during_the_stop_kills_every_service_at_once(tmp_path
     code, output = run.interrupted_exit()
     assert code == 130, output
     assert "did not exit within" not in output, "the launcher waited out the grace for the hung actor instead of killing it"
-    assert re.search(r"SIGINT during the stop: killing .*actor-0.* now", output), output
+    assert re.search(r"SIGINT during the stop: killed .*actor-0", output), output
     assert eventually_none_left(run, timeout=0) == []
     assert checkpointed_version(run) >= 1
 

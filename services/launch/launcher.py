@@ -137,6 +137,7 @@ class Launcher:
                 runner.check()
                 time.sleep(POLL_SECONDS)
                 check_control(node)
+            self._console.poll()  # the last split's result, published just before results.json
         finally:
             runner.stop()
         runner.finish()

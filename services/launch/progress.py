@@ -83,25 +83,19 @@ class RunProgress:
         self._stages: dict[str, Stage] = {}
         self._embeddings_announced = False
         self._last_training_line = 0.0
+        self._last_step_printed = False
 
     def poll(self) -> None:
         now = time.monotonic()
         for _, body in self._workers.drain():
-            self._hear_stages("embedder", body["values"], now)
-            if "actions" in body["values"] and not self._embeddings_announced:
-                self._embeddings_announced = True
-                self._print(f"embedder: embeddings ready ({int(body['values']['actions'])} actions, dimension {int(body['values']['dim'])}); training starts")
-        for _, body in self._evaluator.drain():
-            self._hear_stages("evaluator", body["values"], now)
+            self._hear_embedder(body["values"], now)
         for _, body in self._learner.drain():
-            self.training.learner = body["values"] | {"version": float(body["step"])}
-            if self.training.first_heard is None:
-                self.training.first_heard = (now, self.training.learner.get("env_steps", 0.0))
+            self._hear_learner(body, now)
+        self._print_training(now)
         for _, body in self._evals.drain():
             self._hear_evaluation(body)
-        if self.training.learner and now - self._last_training_line >= REPORT_EVERY_SECONDS:
-            self._last_training_line = now
-            self._print(self.training_line(now))
+        for _, body in self._evaluator.drain():
+            self._hear_stages("evaluator", body["values"], now)
 
     def learner_version(self) -> int:
         return int(self.training.learner.get("version", 0))
@@ -119,6 +113,24 @@ class RunProgress:
             best_version, best_score = self.training.best_validation()
             line += f", validation {score:.3f} at version {version} (best {best_score:.3f} at version {best_version})"
         return line
+
+    def _hear_embedder(self, values: dict[str, float], now: float) -> None:
+        self._hear_stages("embedder", values, now)
+        if "actions" in values and not self._embeddings_announced:
+            self._embeddings_announced = True
+            self._print(f"embedder: embeddings ready ({int(values['actions'])} actions, dimension {int(values['dim'])}); training starts")
+
+    def _hear_learner(self, body: dict, now: float) -> None:
+        self.training.learner = body["values"] | {"version": float(body["step"])}
+        if self.training.first_heard is None:
+            self.training.first_heard = (now, self.training.learner.get("env_steps", 0.0))
+
+    def _print_training(self, now: float) -> None:
+        """A training line every REPORT_EVERY_SECONDS, and one at its last step (none after it)."""
+        finished = self.training.learner.get("env_steps", 0.0) >= self.run.ppo.total_env_steps
+        if self.training.learner and not self._last_step_printed and (finished or now - self._last_training_line >= REPORT_EVERY_SECONDS):
+            self._last_training_line, self._last_step_printed = now, finished
+            self._print(self.training_line(now))
 
     def _hear_stages(self, service: str, values: dict[str, float], now: float) -> None:
         for name, heard in stage_values(values).items():

@@ -35,17 +35,19 @@ def launcher_environment() -> dict[str, str]:
 @contextmanager
 def interrupts_kill(processes: Callable[[], list[ServiceProcess]], say: Callable[[str], None]) -> Iterator[None]:
     """Within this block (the wait for services to stop), SIGINT and SIGTERM kill every process of
-    `processes()` still running, instead of interrupting the wait. Only the main thread can handle
-    signals; elsewhere the block changes nothing."""
+    `processes()` still running, instead of interrupting the wait; what was killed is said as the
+    block ends (printing from a handler could break into a print of the main thread's). Only the
+    main thread can handle signals; elsewhere the block changes nothing."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    killed: list[str] = []
 
     def kill_now(signum: int, frame) -> None:
         running = [service for service in processes() if service.process.returncode is None]
-        say(f"{signal.Signals(signum).name} during the stop: killing {', '.join(service.label for service in running) or 'nothing'} now")
         for service in running:
             service.process.kill()
+        killed.append(f"{signal.Signals(signum).name} during the stop: killed {', '.join(service.label for service in running) or 'nothing'}")
 
     previous = {signum: signal.signal(signum, kill_now) for signum in INTERRUPTS}
     try:
@@ -53,6 +55,8 @@ def interrupts_kill(processes: Callable[[], list[ServiceProcess]], say: Callable
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
+        for line in killed:
+            say(line)
 
 
 def end_leftovers_of_killed_launcher(run_dir: RunDir, grace_seconds: float, say: Callable[[str], None]) -> None:
@@ -76,18 +80,25 @@ def end_leftovers_of_killed_launcher(run_dir: RunDir, grace_seconds: float, say:
 
 
 def processes_started_by(launcher_pid: int) -> list[int]:
-    """Running processes (of this user) that launcher `launcher_pid` started, or that those started."""
+    """Running processes (of this user) that launcher `launcher_pid` started as services, and the
+    pool workers those started (a service's own helpers, such as a rerun viewer, are left alone)."""
     marker = f"{LAUNCHER_PID_VARIABLE}={launcher_pid}".encode()
     found = []
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
             continue
         try:
-            if marker in (entry / "environ").read_bytes().split(b"\0") and not _is_zombie(entry):
+            if marker in (entry / "environ").read_bytes().split(b"\0") and _is_service(entry) and not _is_zombie(entry):
                 found.append(int(entry.name))
         except OSError:  # gone, or not ours
             continue
     return found
+
+
+def _is_service(entry: Path) -> bool:
+    words = (entry / "cmdline").read_bytes().split(b"\0")
+    started_as_service = any(words[i] == b"-m" and words[i + 1].startswith(b"services.") for i in range(len(words) - 1))
+    return started_as_service or any(b"multiprocessing" in word for word in words)
 
 
 def _killed_launcher(address: Path) -> int | None:
