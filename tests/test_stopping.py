@@ -23,6 +23,7 @@ from actgen.ppo.learner import load_checkpoint_state
 from services.launch.stopping import processes_started_by
 
 TRAINING_OVERRIDES = (
+    "actor.actors=1",  # fewer processes to start on a busy machine
     "embedding.method=ground_truth",
     "ppo.total_env_steps=100000000",  # trains until it is stopped
     "learner.checkpoint_every=1",
@@ -83,7 +84,7 @@ def eventually_none_left(run: Tracked, timeout: float = WAIT_SECONDS) -> list[in
 
 def training(run: Tracked) -> None:
     run.wait_for(lambda: run.learner_version() >= 1 and run.run_dir.learner_checkpoint.exists(), "training")
-    run.wait_for(lambda: len(run.processes) >= 4, "the services' processes")
+    run.wait_for(lambda: len(run.processes) >= 4, "the services' processes")  # embedder, learner, actor-0, evaluator
 
 
 def checkpointed_version(run: Tracked) -> int:
@@ -131,7 +132,7 @@ def test_a_second_interrupt_during_the_stop_kills_every_service_at_once(tmp_path
 
 
 def test_sigterm_to_the_process_group_stops_the_embedder_mid_training_and_its_work_is_kept(tmp_path, tracked_runs):
-    overrides = ("embedding.epochs=100000", "embedding.checkpoint_every=1", "embedding.torch_threads=1")
+    overrides = ("actor.actors=1", "embedding.epochs=100000", "embedding.checkpoint_every=1", "embedding.torch_threads=1")
     run = Tracked(tmp_path / "run", overrides, options=("--no-record", "--no-view"))  # not quiet: the embedder's progress is printed
     tracked_runs.append(run)
     run.wait_for(lambda: "embedder: hvae epochs 0/100000" in run.output() and run.run_dir.embedder_checkpoint.exists(), "the embedder's first epoch")
@@ -149,7 +150,7 @@ def test_a_killed_launchers_services_end_and_a_relaunch_resumes_its_run(tmp_path
     first = Tracked(tmp_path / "run", TRAINING_OVERRIDES)
     tracked_runs.append(first)
     training(first)
-    hung = first.pid("actor", "actor-1")
+    hung = first.pid("actor", "actor-0")
     os.kill(hung, signal.SIGSTOP)  # deaf to the SIGTERM its launcher's death sends: the relaunch must end it
     os.kill(first.launcher.pid, signal.SIGKILL)
     first.launcher.wait()
