@@ -92,6 +92,17 @@ def test_a_dead_services_message_shows_the_end_of_its_log(tmp_path):
     assert log_tail(tmp_path / "missing.log") == f"    | (no log at {tmp_path / 'missing.log'})"
 
 
+def console_lines(console: RunProgress, capsys, until: str) -> list[str]:
+    """What `console` prints as it polls, until a line contains `until` (or 30 s have passed)."""
+    printed = ""
+    deadline = time.monotonic() + 30
+    while until not in printed and time.monotonic() < deadline:
+        console.poll()
+        printed += capsys.readouterr().out
+        time.sleep(0.01)
+    return printed.splitlines()
+
+
 def test_the_console_relays_the_embedders_stages_training_and_the_final_evaluation(capsys):
     run = load_config("gridworld", "smoke")
     with open_session(BusConfig()) as session:
@@ -102,20 +113,17 @@ def test_the_console_relays_the_embedders_stages_training_and_the_final_evaluati
             stages("hvae epochs", done, 2)
         embedder.publish_metrics(0, {"actions": 8.0, "dim": 4.0})
         learner.publish_metrics(5, {"env_steps": float(run.ppo.total_env_steps), "steps_per_second": 900.0})
-        StageMetrics(evaluator, 5, prefix="final test ")("evaluation episodes", 64, 64)
+        final_test = StageMetrics(evaluator, 5, prefix="final test ")
+        for done in (3, 64):
+            final_test("evaluation episodes", done, 64)
+        lines = console_lines(console, capsys, until="episodes 3/64")
         final = {"split": "test", "phase": "final", "version": 5, "metric": "success", "episodes": 64, "score": 0.5, "ci95": 0.1, "episode_return": 1.0}
         evaluator.publisher(evaluator.keys.eval("test"), reliable=True).put(encode(schemas.EVAL, final))
-        printed = ""
-        deadline = time.monotonic() + 30
-        while "over 64 episodes" not in printed and time.monotonic() < deadline:
-            console.poll()
-            printed += capsys.readouterr().out
-            time.sleep(0.01)
+        lines += console_lines(console, capsys, until="over 64 episodes")
         for node in nodes:
             node.close()
-    lines = printed.splitlines()
     assert lines[:3] == ["actgen: embedder: hvae epochs 0/2", "actgen: embedder: hvae epochs 2/2",
                          "actgen: embedder: embeddings ready (8 actions, dimension 4); training starts"]
     assert re.fullmatch(r"\[100\.0%\] version 5, 4,096 env steps, 900 steps/s, 0:0\d elapsed", lines[3])
-    assert set(lines[4:]) == {"actgen: final evaluation of version 5: test success 0.500 ± 0.100 over 64 episodes",
-                              "actgen: evaluator: final test evaluation episodes 64/64"}
+    assert lines[4:] == ["actgen: evaluator: final test evaluation episodes 3/64",
+                         "actgen: final evaluation of version 5: test success 0.500 ± 0.100 over 64 episodes"]

@@ -103,8 +103,7 @@ class Launcher:
         """Run to the end; the contents of results.json."""
         results = self.run_dir.results
         results.unlink(missing_ok=True)
-        if not self.in_process:
-            end_leftovers_of_killed_launcher(self.run_dir, STOP_GRACE_SECONDS, say)
+        end_leftovers_of_killed_launcher(self.run_dir, STOP_GRACE_SECONDS, say)
         with open_session(router_bus(self.endpoint, self.run.bus.lease_ms)) as session:
             say(f"bus router at {self.endpoint}, run id {self.run_id}")
             node = Node(session, self.run_id, "launcher", "0")

@@ -92,10 +92,10 @@ class RunProgress:
         for _, body in self._learner.drain():
             self._hear_learner(body, now)
         self._print_training(now)
+        for _, body in self._evaluator.drain():
+            self._hear_stages("evaluator", body["values"], now, say_end=False)  # the split's result says it
         for _, body in self._evals.drain():
             self._hear_evaluation(body)
-        for _, body in self._evaluator.drain():
-            self._hear_stages("evaluator", body["values"], now)
 
     def learner_version(self) -> int:
         return int(self.training.learner.get("version", 0))
@@ -132,11 +132,12 @@ class RunProgress:
             self._last_training_line, self._last_step_printed = now, finished
             self._print(self.training_line(now))
 
-    def _hear_stages(self, service: str, values: dict[str, float], now: float) -> None:
+    def _hear_stages(self, service: str, values: dict[str, float], now: float, say_end: bool = True) -> None:
         for name, heard in stage_values(values).items():
             stage = self._stages.setdefault(f"{service}: {name}", Stage())
             stage.done, stage.total = heard.done, heard.total
-            new, ended = stage.reported_done < 0, stage.done >= stage.total and stage.reported_done < stage.total
+            new = stage.reported_done < 0
+            ended = say_end and stage.done >= stage.total and stage.reported_done < stage.total
             if new or ended or (stage.done != stage.reported_done and now - stage.reported_at >= REPORT_EVERY_SECONDS):
                 stage.reported_at, stage.reported_done = now, stage.done
                 self._print(f"{service}: {name.replace('_', ' ')} {stage.done}/{stage.total}")
