@@ -141,3 +141,17 @@ def test_plot_leaves_out_figures_without_data_and_refuses_a_directory_without_ta
     assert [path.name for path in written] == ["return.png"]
     assert main(["plot", "--run", str(tmp_path / "elsewhere")]) == 2
     assert "actgen: error: no metrics tables in" in capsys.readouterr().err
+
+
+def test_what_a_node_keeps_in_its_table_alone_is_there_and_never_on_the_bus(tmp_path):
+    """Each finished episode's figures go to the actor's table (the viewer's episode curves), not into its metrics."""
+    run = RunDir(tmp_path / "run")
+    address = f"tcp/127.0.0.1:{free_loopback_port()}"
+    with open_session(BusConfig(mode="router", listen=[address])), open_session(BusConfig(connect=[address])) as session:
+        actor = service_node(session, run, "actor", "actor-0")
+        actor.keep_in_table(7, {"episode/return": 1.25, "episode/length": 12.0})
+        actor.close()
+    table = read_metrics(run.metrics_dir)
+    (returns,) = table.series("episode/return", "actor")
+    assert (returns.steps.tolist(), returns.values.tolist(), returns.source) == ([7], [1.25], "actor/actor-0")
+    assert sorted(table.names()) == ["episode/length", "episode/return"]

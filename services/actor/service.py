@@ -76,6 +76,8 @@ class ActorService:
             rollouts.put(encode(schemas.ROLLOUT, rollout.to_body()))
             for episode in finished:
                 episodes.put(encode(schemas.EPISODE, EpisodeReport(self.instance, self.version, episode).to_body()))
+                node.keep_in_table(self.version, {"episode/return": episode.episode_return, "episode/score": episode.score,
+                                                  "episode/length": float(episode.length)})
             steps += rollout.env_steps
             node.publish_metrics(collector.sequence, self._metrics(finished, steps / (time.perf_counter() - started)))
 
