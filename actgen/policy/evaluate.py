@@ -15,7 +15,7 @@ from typing import Literal
 import numpy as np
 import torch
 
-from actgen.bus.message import FlatMessage
+from actgen.message import FlatMessage
 from actgen.config import RunConfig
 from actgen.embedding.table import EmbeddingTable
 from actgen.envs.action_sets import UniformSets

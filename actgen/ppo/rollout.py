@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from actgen.bus.message import FlatMessage
+from actgen.message import FlatMessage
 from actgen.envs.vector import EpisodeSummary, VectorEnv
 
 Act = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from actgen.bus.message import FlatMessage
+from actgen.message import FlatMessage
 
 
 @dataclass(frozen=True)

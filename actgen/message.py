@@ -1,4 +1,5 @@
-"""The conversion of message types whose fields are their bus message's, one for one."""
+"""Message types whose fields are their bus message's, one for one: their conversion to and from
+bus bodies, kept out of the bus layer so that the library's types need not import it."""
 
 from __future__ import annotations
 
