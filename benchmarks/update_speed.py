@@ -49,7 +49,7 @@ def fixed_batch() -> tuple[PPOLearner, Batch]:
     for index in range(run.actor.actors):
         collector = RolloutCollector(SUITE.make_training_env(run, table, run.actor.envs_per_actor), run.ppo.rollout_steps, f"actor-{index}", index)
         agent = Agent(make_policy(run, SUITE.spec(run), table.dim), embeddings, torch.device("cpu"), index)
-        rollouts.append(collector.collect(agent.act, 0, table.model_id)[0])
+        rollouts.append(collector.collect(agent.act, 0, table.model_id, "benchmark")[0])
     return learner, learner._batch(rollouts)
 
 
