@@ -79,7 +79,7 @@ def launch(run_dir: Path, *args: str) -> tuple[dict, float]:
         run.kill()
     wall = time.perf_counter() - started
     assert code == 0, f"the run failed:\n{output}\n{logs_of(run_dir)}"
-    assert "test" in output and "±95%" in output, output
+    assert "test" in output and "95% interval (wilson)" in output, output
     return RunDir(run_dir).read_results(), wall
 
 

@@ -315,11 +315,16 @@ class ThreadRunner:
 
 
 def results_table(results: dict) -> str:
+    """The final scores as the console shows them: each split's score, its 95% interval (Wilson's
+    for a success rate, not centred on the score) and its episodes; the whole run's wall time."""
+    wall = results["run_wall_s"]
     lines = [
         f"{results['env']} / {results['config']} / seed {results['seed']} / {results['method']}: {results['metric']} "
-        f"(best version {results['best_version']}, {results['env_steps']:,} env steps, {results['wall_s']:.0f} s)",
-        f"  {'split':6s} {'score':>7s} {'±95%':>7s} {'episodes':>9s}",
+        f"(best version {results['best_version']}, {results['env_steps']:,} env steps, {wall:.0f} s)",
+        f"  {'split':6s} {'score':>7s}  {'95% interval (' + results['interval'] + ')':>24s} {'episodes':>9s}",
     ]
     for split in ("train", "val", "test"):
-        lines.append(f"  {split:6s} {results['score'][split]:7.3f} {results['ci95'][split]:7.3f} {results['episodes'][split]:9d}")
+        low, high = results["ci95_low"][split], results["ci95_high"][split]
+        lines.append(f"  {split:6s} {results['score'][split]:7.3f}  {f'[{low:.3f}, {high:.3f}]':>24s} {results['episodes'][split]:9d}")
     return "\n".join(lines)
+
