@@ -19,7 +19,7 @@ from actgen.embedding.table import EmbeddingTable
 from actgen.envs.spec import EnvSpec
 from actgen.envs.suite import get_suite
 from actgen.policy.build import make_policy, policy_embeddings
-from actgen.policy.utility import UtilityPolicy, sample_actions
+from actgen.policy.baselines import Policy, sample_actions
 from actgen.ppo.learner import run_policy_weights
 from actgen.runs import RunDir
 from actgen.splits import OUTSIDE, Splits
@@ -37,7 +37,7 @@ class TrainedPolicy:
     table: EmbeddingTable
     version: int
     """The weights version loaded."""
-    policy: UtilityPolicy
+    policy: Policy
     rng: np.random.Generator
     """The draws of `act(..., deterministic=False)`."""
 
@@ -75,7 +75,7 @@ class TrainedPolicy:
             keys, action_set = self._keys_of(embeddings)
         output = self.policy(self._batch_of_one(observation), torch.from_numpy(action_set)[None], keys)
         choice, params, _ = sample_actions(output, self.rng, deterministic)
-        return int(choice[0]), params[0]
+        return int(choice[0]), params[0, : self.spec.head.param_dim]  # a policy's own columns (its point) are not the env's
 
     def _batch_of_one(self, observation: np.ndarray) -> torch.Tensor:
         space = self.spec.observation_space

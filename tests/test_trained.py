@@ -107,3 +107,17 @@ def test_the_readme_example_runs(run_dir, capsys):
     assert README_RUN in code
     exec(compile(code.replace(README_RUN, str(run_dir)), "README.md", "exec"), {})
     assert re.fullmatch(rf"version {BEST_VERSION}: success (True|False)\n", capsys.readouterr().out)
+
+
+def test_a_nearest_neighbour_run_acts_with_the_available_action_nearest_its_point(tmp_path):
+    """A baseline's policy loads too, and `act` gives the env's parameters only (none here), not its point."""
+    config = smoke_config("ppo.normalize_observations=false", "policy.kind=nearest")
+    run = RunDir(tmp_path / "gridworld-nearest").prepare(config)
+    table = ground_truth_table(config)
+    table.save(run.embeddings)
+    run.save_best_weights(1, policy_tensors(policy_for(config, table)), 0.0)
+    policy = actgen.load(run)
+    env = training_env(config, table, num_envs=1)
+    index, params = policy.act(env.reset(0)[0], action_ids=env.action_sets[0])
+    assert 0 <= index < env.set_size and params.shape == (0,)
+    env.close()
