@@ -15,12 +15,12 @@ from typing import Literal
 import numpy as np
 import torch
 
-from actgen.message import FlatMessage
 from actgen.config import RunConfig
 from actgen.embedding.table import EmbeddingTable
 from actgen.envs.action_sets import UniformSets
 from actgen.envs.suite import get_suite
 from actgen.envs.vector import VectorEnv
+from actgen.message import FlatMessage
 from actgen.policy.agent import Agent
 from actgen.policy.build import make_policy, policy_embeddings
 from actgen.stages import advance

@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from actgen.message import FlatMessage
 from actgen.envs.vector import EpisodeSummary, VectorEnv
+from actgen.message import FlatMessage
 
 Act = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
 """(observations [N, ...], action sets [N, K]) -> (choice [N], params [N, P], log-probability [N]);
