@@ -13,7 +13,7 @@ import torch
 from actgen.config import RunConfig
 from actgen.errors import UserError
 from actgen.fileio import atomic_write_bytes
-from actgen.policy.utility import UtilityPolicy
+from actgen.policy.baselines import Policy
 from actgen.ppo.gae import advantages, next_values
 from actgen.ppo.normalize import ReturnScaler
 from actgen.ppo.rollout import Rollout
@@ -42,7 +42,7 @@ class PPOLearner:
     behaviour log-probabilities the actor recorded.
     """
 
-    def __init__(self, policy: UtilityPolicy, embeddings: torch.Tensor, run: RunConfig, device: torch.device):
+    def __init__(self, policy: Policy, embeddings: torch.Tensor, run: RunConfig, device: torch.device):
         self.policy = policy.to(device)
         self.embeddings = embeddings.to(device)
         self.run = run

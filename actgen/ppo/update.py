@@ -9,8 +9,7 @@ import torch
 from torch import nn
 
 from actgen.config import PPOConfig
-from actgen.policy.baselines import log_prob_and_entropy
-from actgen.policy.utility import PolicyOutput, UtilityPolicy
+from actgen.policy.baselines import Output, Policy, log_prob_and_entropy
 
 
 @dataclass
@@ -46,9 +45,9 @@ class UpdatePath:
     """How an update turns its batch into policy outputs: `prepare` once per update, then
     `forward` per minibatch on the prepared inputs' rows."""
 
-    prepare: Callable[[UtilityPolicy, torch.Tensor], torch.Tensor]
+    prepare: Callable[[Policy, torch.Tensor], torch.Tensor]
     """(policy, observations [B, ...]) -> inputs [B, ...]"""
-    forward: Callable[[UtilityPolicy, torch.Tensor, torch.Tensor, torch.Tensor], PolicyOutput]
+    forward: Callable[[Policy, torch.Tensor, torch.Tensor, torch.Tensor], Output]
     """(policy, inputs, action sets, action keys) -> outputs"""
 
 
@@ -60,12 +59,12 @@ PREPARED_ONCE = UpdatePath(
 per minibatch: the normaliser changes only after the update, and works element by element)."""
 
 
-def ppo_losses(policy: UtilityPolicy, embeddings: torch.Tensor, batch: Batch, config: PPOConfig, param_entropy_coef: float) -> dict[str, torch.Tensor]:
+def ppo_losses(policy: Policy, embeddings: torch.Tensor, batch: Batch, config: PPOConfig, param_entropy_coef: float) -> dict[str, torch.Tensor]:
     """The loss terms of one minibatch, and the diagnostics of the ratio."""
     return ppo_terms(policy(batch.obs, batch.action_sets, policy.action_keys(embeddings)), batch, config, param_entropy_coef)
 
 
-def ppo_terms(output: PolicyOutput, batch: Batch, config: PPOConfig, param_entropy_coef: float) -> dict[str, torch.Tensor]:
+def ppo_terms(output: Output, batch: Batch, config: PPOConfig, param_entropy_coef: float) -> dict[str, torch.Tensor]:
     """The loss terms of the policy's `output` on a minibatch, and the diagnostics of the ratio."""
     log_prob, entropy = log_prob_and_entropy(output, batch.choice, batch.params, param_entropy_coef)
     log_ratio = log_prob - batch.logp
@@ -89,7 +88,7 @@ def ppo_terms(output: PolicyOutput, batch: Batch, config: PPOConfig, param_entro
     }
 
 
-def ppo_update(policy: UtilityPolicy, embeddings: torch.Tensor, optimizer: torch.optim.Optimizer, batch: Batch,
+def ppo_update(policy: Policy, embeddings: torch.Tensor, optimizer: torch.optim.Optimizer, batch: Batch,
                config: PPOConfig, param_entropy_coef: float, generator: torch.Generator, path: UpdatePath = PREPARED_ONCE) -> dict[str, float]:
     """`config.epochs` passes over `batch` in `config.minibatches` shuffled minibatches."""
     if config.normalize_advantages:
