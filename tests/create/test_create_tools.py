@@ -123,6 +123,16 @@ def test_a_funnel_is_solid_from_below():
     assert positions[:, 1].max() < CENTRE[1] - 11.0  # bounced off the nozzle end
 
 
+@pytest.mark.parametrize("tool_type", ["Funnel", "Bucket"])
+def test_funnels_and_buckets_bounce_a_ball_back_at_half_its_speed(tool_type):
+    """Their elasticity is the original's 0.5 (the ball's own is 1, and pymunk multiplies them)."""
+    spec = find(tool_type, angle=0, length=7)
+    world, _, body = scene(spec, ball_at=(CENTRE[0], 10.0), velocity=(0.0, 10.0))
+    _, velocities = run(world, body, 300)
+    bounce = int(np.argmax(velocities[:, 1] < 0))
+    assert -velocities[bounce, 1] == pytest.approx(0.5 * velocities[bounce - 1, 1], rel=0.05)
+
+
 def test_a_bucket_captures_a_ball_from_above():
     world, _, body = scene(find("Bucket", angle=0, length=7), ball_at=(44.0, 45.0))
     positions, _ = run(world, body, 600)

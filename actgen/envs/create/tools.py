@@ -50,6 +50,8 @@ BUCKET_TOP = (0, 3)
 BUCKET_BOTTOM = (1, 2)
 SHAPE_FRICTION = 1.0
 """Friction of fixed boxes, polygons, funnels and buckets."""
+MECHANISM_ELASTICITY = 0.5
+"""Funnels and buckets: the default elasticity of the original's static polygon class (`FixedPoly`)."""
 STATIC_BALL_FRICTION = 0.0
 """Fixed and bouncy balls keep pymunk's default friction."""
 SEGMENT_FRICTION = 1.0
@@ -316,14 +318,14 @@ def _belt(spec: ToolSpec, position: Point) -> Thing:
 
 def _funnel(spec: ToolSpec, position: Point) -> Thing:
     vertices = objects.regular_polygon(3, spec.length, FUNNEL_TURN + spec.angle)
-    thing = objects.static_polygon(spec.type, position, vertices, friction=SHAPE_FRICTION, color="funnel", collision=Collision.FUNNEL)
+    thing = objects.static_polygon(spec.type, position, vertices, elasticity=MECHANISM_ELASTICITY, friction=SHAPE_FRICTION, color="funnel", collision=Collision.FUNNEL)
     thing.behaviours[thing.shapes[0]] = Funnel(position, vertices)
     return thing
 
 
 def _bucket(spec: ToolSpec, position: Point) -> Thing:
     vertices = objects.regular_polygon(4, spec.length, BUCKET_TURN + spec.angle)
-    thing = objects.static_polygon(spec.type, position, vertices, friction=SHAPE_FRICTION, color="bucket", collision=Collision.BUCKET)
+    thing = objects.static_polygon(spec.type, position, vertices, elasticity=MECHANISM_ELASTICITY, friction=SHAPE_FRICTION, color="bucket", collision=Collision.BUCKET)
     thing.behaviours[thing.shapes[0]] = Bucket(position, vertices)
     return thing
 
