@@ -177,8 +177,10 @@ class BusConfig(Section):
     multicast_scouting: bool = False
     lease_ms: PositiveInt = 10_000
     max_message_mib: PositiveFloat | None = None
-    """The largest message a session takes in, refused by zenoh's transport before it is assembled
-    (None: the largest that any schema allows, with room for its envelope). Applies to config files too."""
+    """The largest message a session takes in, refused by zenoh's transport before it is assembled.
+    None: for a run's services and routers, twice the largest message the run sends
+    (`actgen.message_sizes`); for a bare session, the largest that any schema allows. Applies to
+    config files too."""
     config_file: str | None = None
     """A zenoh json5 config file (multi-host profiles in deploy/zenoh/); replaces the fields above."""
 

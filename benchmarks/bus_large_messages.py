@@ -1,17 +1,21 @@
 """What one very large message does to a zenoh bus: does it arrive, does what its sender publishes
 next arrive, and how late are other publishers' small messages while it crosses the router?
 
-Four processes on loopback, as hosts would be: a router, a receiver (subscribed to everything,
-client mode, as in deploy/zenoh/), the big sender and a bystander that publishes a small
-timestamped message every few milliseconds through the same router. The sender publishes one
+Processes on loopback, as hosts would be: a router, `--receivers` receivers (subscribed to
+everything, client mode, as in deploy/zenoh/), the big sender and a bystander that publishes a
+small timestamped message every few milliseconds through the same router. The sender publishes one
 message of `--mib` MiB + 1 byte, then `--after` small ones, reliably and with congestion control
 BLOCK as actgen's reliable publishers do, and (with `--close`) closes its session at once, as the
 fuzzer does. Printed: what arrived, and the bystander's latency before, while and after the big
 message crossed. `--rx-limit-mib` sets zenoh's `transport/link/rx/max_message_size` on the router
-and the receiver (fragmented messages over it are dropped at the transport).
+and the receivers (fragmented messages over it are dropped at the transport). With several
+receivers (a run's weights go to five services) the router forwards the big message to one after
+the other; a blocked push that waits over zenoh's `wait_before_close` (5 s) closes that transport,
+and what was queued behind the big message is lost (run with RUST_LOG=warn to see zenoh say so).
 
     python benchmarks/bus_large_messages.py --mib 512
     python benchmarks/bus_large_messages.py --mib 512 --close --rx-limit-mib 256
+    python benchmarks/bus_large_messages.py --mib 512 --receivers 5
 """
 
 from __future__ import annotations
@@ -24,6 +28,8 @@ import struct
 import time
 
 import zenoh
+
+zenoh.init_log_from_env_or("error")
 
 BYSTANDER_PERIOD = 0.005
 """Seconds between the bystander's messages."""
@@ -104,6 +110,7 @@ def main() -> None:
     parser.add_argument("--after", type=int, default=20, help="small messages the sender publishes after it")
     parser.add_argument("--close", action="store_true", help="the sender closes its session as soon as it has published")
     parser.add_argument("--rx-limit-mib", type=int, default=None, help="transport limit on received messages (router and receiver)")
+    parser.add_argument("--receivers", type=int, default=1, help="receiver processes, each subscribed to everything")
     parser.add_argument("--port", type=int, default=7461)
     args = parser.parse_args()
     endpoint = f"tcp/127.0.0.1:{args.port}"
@@ -114,19 +121,29 @@ def main() -> None:
     router = context.Process(target=run_router, args=(endpoint, rx_limit, total + 5))
     router.start()
     time.sleep(SETTLE_SECONDS)
-    receiver = context.Process(target=run_receiver, args=(endpoint, rx_limit, total, results))
+    receivers = [context.Process(target=run_receiver, args=(endpoint, rx_limit, total, results)) for _ in range(args.receivers)]
     bystander = context.Process(target=run_bystander, args=(endpoint, total - SETTLE_SECONDS))
-    receiver.start(), bystander.start()
+    for process in (*receivers, bystander):
+        process.start()
     time.sleep(SETTLE_SECONDS * 2)
     sender = context.Process(target=run_sender, args=(endpoint, args.mib, args.after, args.close, times))
     sender.start()
     started, published = times.get()
-    arrivals = results.get()
-    for process in (sender, bystander, receiver, router):
+    every_arrivals = [results.get() for _ in receivers]
+    for process in (sender, bystander, *receivers, router):
         process.join(timeout=10)
         if process.is_alive():
             process.kill()
+    print(f"one message of {args.mib} MiB + 1 B through a router on loopback (client sessions, one process each); "
+          f"rx limit {args.rx_limit_mib or 1024} MiB; sender {'closes at once' if args.close else 'stays'}; {args.receivers} receiver(s)")
+    print(f"  publishing it took {published - started:.2f} s")
+    for index, arrivals in enumerate(every_arrivals):
+        print(f"  receiver {index}:")
+        report(arrivals, started, published, args.after)
 
+
+def report(arrivals: list, started: float, published: float, after_count: int) -> None:
+    """What one receiver got: the big message, the sender's messages after it, the bystander's latency."""
     big = [t for key, _, t, _ in arrivals if key == "exp/big"]
     after = sum(1 for key, *_ in arrivals if key == "exp/after")
     crossed = big[0] if big else published
@@ -135,12 +152,10 @@ def main() -> None:
         if key == "exp/bystander":
             sent = arrived - latency
             phases["before" if sent < started else "while" if sent <= crossed else "after"].append(latency * 1000)
-    print(f"one message of {args.mib} MiB + 1 B through a router on loopback (client sessions, one process each); "
-          f"rx limit {args.rx_limit_mib or 1024} MiB; sender {'closes at once' if args.close else 'stays'}")
-    print(f"  publishing it took {published - started:.2f} s; it {'arrived %.2f s after it was published' % (big[0] - started) if big else 'did not arrive'}")
-    print(f"  the {args.after} small messages the sender published after it: {after} arrived")
+    print(f"    the big message {'arrived %.2f s after it was published' % (big[0] - started) if big else 'did not arrive'}")
+    print(f"    the {after_count} small messages the sender published after it: {after} arrived")
     for phase, values in phases.items():
-        print(f"  bystander latency {phase:6s}: {percentiles(values)}")
+        print(f"    bystander latency {phase:6s}: {percentiles(values)}")
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ from actgen.bus.session import Session, open_session
 from actgen.config import RunConfig
 from actgen.embedding.table import EmbeddingTable
 from actgen.errors import reports_user_errors
+from actgen.message_sizes import bus_for
 from actgen.ppo.weights import PolicyWeights
 from actgen.record.metrics_table import MetricsTableWriter, table_label
 from actgen.runs import RunDir
@@ -64,7 +65,7 @@ def _serve(name: str, make: ServiceFactory, threads: Callable[[RunConfig], int],
     if args.bus_config:
         run.bus.config_file = args.bus_config
     torch.set_num_threads(threads(run))
-    with open_session(run.bus) as session:
+    with open_session(bus_for(run)) as session:
         node = service_node(session, run_dir, name, args.instance)
         node.stop_with("launcher", run.supervision.absence_grace_seconds)
         for signum in (signal.SIGTERM, signal.SIGINT):

@@ -31,8 +31,9 @@ TIMEOUT = 120
 
 
 def test_default_bus_listens_on_loopback_only_and_scouts_nothing():
-    services = effective_settings(zenoh_config(load_config("gridworld", "smoke").bus))
-    router = effective_settings(zenoh_config(router_bus("tcp/127.0.0.1:7447", 10_000)))
+    run = load_config("gridworld", "smoke")
+    services = effective_settings(zenoh_config(run.bus))
+    router = effective_settings(zenoh_config(router_bus("tcp/127.0.0.1:7447", run)))
     for settings in (services, router):
         assert all(endpoint.startswith("tcp/127.0.0.1:") for endpoint in settings["listen"]), settings
         assert settings["multicast_scouting"] is False

@@ -27,6 +27,7 @@ from actgen.bus.node import Node
 from actgen.bus.session import Session, open_session
 from actgen.config import BusConfig, RunConfig
 from actgen.errors import UserError
+from actgen.message_sizes import transport_limit_mib
 from actgen.runs import RunDir
 from services.actor.service import ActorService
 from services.common import Service, service_node
@@ -67,9 +68,11 @@ def free_loopback_port() -> int:
         return probe.getsockname()[1]
 
 
-def router_bus(endpoint: str, lease_ms: int) -> BusConfig:
-    """The launcher's router: listening on `endpoint` (loopback) alone, no multicast scouting."""
-    return BusConfig(mode="router", listen=[endpoint], connect=[], multicast_scouting=False, lease_ms=lease_ms)
+def router_bus(endpoint: str, run: RunConfig) -> BusConfig:
+    """The launcher's router for `run`: listening on `endpoint` (loopback) alone, no multicast
+    scouting, taking in no message larger than the run's transport limit."""
+    return BusConfig(mode="router", listen=[endpoint], connect=[], multicast_scouting=False, lease_ms=run.bus.lease_ms,
+                     max_message_mib=transport_limit_mib(run))
 
 
 Plan = list[tuple[str, str]]
@@ -103,7 +106,7 @@ class Launcher:
         started = time.time()
         earlier_results = self.run_dir.results_stamp()
         end_leftovers_of_killed_launcher(self.run_dir, STOP_GRACE_SECONDS, say)
-        with open_session(router_bus(self.endpoint, self.run.bus.lease_ms)) as session:
+        with open_session(router_bus(self.endpoint, self.run)) as session:
             say(f"bus router at {self.endpoint}, run id {self.run_id}")
             node = Node(session, self.run_id, "launcher", "0")
             self.run_dir.write_launcher_address(self.endpoint)
