@@ -1,11 +1,13 @@
 """Publishes hostile messages on every topic of a running actgen run, and reports what it sent.
 
     python tools/fuzz_bus.py --connect tcp/127.0.0.1:PORT --run-id RUN [--seed 0] [--report FILE]
+                             [--messages N --rate PER_SECOND --seconds S]
 
 It joins the run's bus like any service, takes the learner's latest weights and the embedder's
 embeddings from their queryables and one actor rollout from the wire, turns each of these (and
 valid bodies of the small messages) into hostile variants (`actgen.bus.fuzz`), and publishes them
-reliably (congestion control BLOCK, so none is dropped on the way). It also holds liveliness
+reliably (congestion control BLOCK, so none is dropped on the way): every variant once, or with
+`--messages`, pass after pass of fresh variants, the topics in turn, at a bounded rate. It also holds liveliness
 tokens of an actor and a learner that do not exist, and drops them at the end. The report (JSON)
 gives, per topic, the messages sent by kind and the rejection reasons receivers must count, and
 per service what it did count (the growth of the rejection counts in its metrics, read once they
@@ -19,13 +21,15 @@ import json
 import sys
 import time
 from collections import Counter
+from collections.abc import Iterator
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from actgen.bus import schemas
 from actgen.bus.codec import Rejected, Schema, decode
-from actgen.bus.fuzz import companion_bodies, hostile_messages
+from actgen.bus.fuzz import HostileMessage, companion_bodies, hostile_messages
 from actgen.bus.node import POLL_SECONDS, Node
 from actgen.bus.session import open_session
 from actgen.config import BusConfig
@@ -35,6 +39,8 @@ from actgen.fileio import atomic_write_json
 GHOSTS = ("actor", "learner")
 """Services the fuzzer pretends to be an instance of, through a liveliness token."""
 GHOST_INSTANCE = "fuzz-ghost"
+PROGRESS_EVERY = 5000
+"""Messages between two progress lines (and two reads of the services' counts)."""
 
 
 def sniff_rollout(node: Node, timeout: float) -> dict:
@@ -101,26 +107,65 @@ def counted_since(before: dict[str, dict[str, int]], after: dict[str, dict[str, 
     return dict(sorted(grown.items()))
 
 
-def fuzz(node: Node, seed: int, timeout: float, oversized_limit: int | None, quiet_seconds: float) -> dict:
+@dataclass(frozen=True)
+class Budget:
+    """How much to send: `messages` in all (None: every variant once), at most `rate` a second
+    (None: as fast as the bus takes them), for at most `seconds` (None: no limit)."""
+
+    messages: int | None = None
+    rate: float | None = None
+    seconds: float | None = None
+
+
+def hostile_stream(found: dict[str, tuple[Schema, dict]], rng: np.random.Generator, oversized_limit: int | None) -> Iterator[tuple[str, HostileMessage]]:
+    """(topic, message) without end: pass after pass, each with fresh random variants of every
+    topic's valid body, the topics taken in turn."""
+    while True:
+        variants = {topic: hostile_messages(schema, body, rng, oversized_limit) for topic, (schema, body) in found.items()}
+        for index in range(max(len(messages) for messages in variants.values())):
+            for topic, messages in variants.items():
+                if index < len(messages):
+                    yield topic, messages[index]
+
+
+def fuzz(node: Node, seed: int, timeout: float, oversized_limit: int | None, quiet_seconds: float, budget: Budget = Budget()) -> dict:
     rng = np.random.default_rng(seed)
     watch = RejectionWatch(node)
     ghosts = [node.hold_token(service, GHOST_INSTANCE) for service in GHOSTS]
-    report = {"sent": {}, "expected": {}}
     found = targets(node, timeout)
     before = watch.settle(quiet_seconds, timeout)
-    for topic, (schema, body) in found.items():
-        publisher = node.publisher(f"{node.keys.root}/{topic}", reliable=True)
-        messages = hostile_messages(schema, body, rng, oversized_limit)
-        for message in messages:
-            publisher.put(message.payload)
+    one_pass = sum(len(hostile_messages(schema, body, np.random.default_rng(seed), oversized_limit)) for schema, body in found.values())
+    total = one_pass if budget.messages is None else budget.messages
+    publishers = {topic: node.publisher(f"{node.keys.root}/{topic}", reliable=True) for topic in found}
+    sent: dict[str, Counter] = {topic: Counter() for topic in found}
+    expected: dict[str, Counter] = {topic: Counter() for topic in found}
+    started = time.monotonic()
+    for count, (topic, message) in enumerate(hostile_stream(found, rng, oversized_limit)):
+        elapsed = time.monotonic() - started
+        if count >= total or (budget.seconds is not None and elapsed >= budget.seconds):
+            break
+        if budget.rate is not None and count > elapsed * budget.rate:
+            time.sleep(count / budget.rate - elapsed)
+        publishers[topic].put(message.payload)
+        sent[topic][message.kind] += 1
+        expected[topic][message.reason] += 1
+        if count % PROGRESS_EVERY == 0 and count:
+            watch.poll()
+            print(f"fuzz_bus: {count:,} of {total:,} sent, {count / elapsed:.0f} a second", file=sys.stderr, flush=True)
+    seconds = time.monotonic() - started
+    for publisher in publishers.values():
         publisher.undeclare()
-        report["sent"][topic] = dict(Counter(message.kind for message in messages))
-        report["expected"][topic] = dict(Counter(message.reason for message in messages))
     for ghost in ghosts:
         ghost.undeclare()
-    report["ghost_tokens"] = [node.keys.alive(service, GHOST_INSTANCE) for service in GHOSTS]
-    report["counted"] = counted_since(before, watch.settle(quiet_seconds, timeout))
-    return report
+    messages_sent = sum(sum(counts.values()) for counts in sent.values())
+    return {
+        "sent": {topic: dict(counts) for topic, counts in sent.items()},
+        "expected": {topic: dict(counts) for topic, counts in expected.items()},
+        "messages": messages_sent,
+        "seconds": round(seconds, 2),
+        "ghost_tokens": [node.keys.alive(service, GHOST_INSTANCE) for service in GHOSTS],
+        "counted": counted_since(before, watch.settle(quiet_seconds, timeout)),
+    }
 
 
 @reports_user_errors("fuzz_bus", TimeoutError)
@@ -136,13 +181,16 @@ def main(argv: list[str] | None = None) -> int:
                         help="the services' rejection counts are read once none has changed for this long")
     parser.add_argument("--oversized-limit-mib", type=float, metavar="MIB",
                         help="send no oversized message bigger than this (weights may be 512 MiB: a test's run need not move them)")
+    parser.add_argument("--messages", type=int, metavar="N", help="send N hostile messages in all, pass after pass (default: every variant once)")
+    parser.add_argument("--rate", type=float, metavar="PER_SECOND", help="send at most this many a second")
+    parser.add_argument("--seconds", type=float, help="stop sending after this long")
     args = parser.parse_args(argv)
     oversized_limit = None if args.oversized_limit_mib is None else int(args.oversized_limit_mib * 2**20)
     bus = BusConfig(mode="client", connect=args.connect, listen=[], config_file=args.bus_config)
     with open_session(bus) as session:
         node = Node(session, args.run_id, "fuzzer", "0")
         try:
-            report = fuzz(node, args.seed, args.timeout, oversized_limit, args.quiet_seconds)
+            report = fuzz(node, args.seed, args.timeout, oversized_limit, args.quiet_seconds, Budget(args.messages, args.rate, args.seconds))
         finally:
             node.close()
     if args.report:
