@@ -8,8 +8,16 @@ from actgen.section import Section
 
 
 class SettleConfig(Section):
-    """When the simulation counts as settled after a drop (reference §6.3)."""
+    """How long the simulation runs after a drop (reference §6.3), and how it is stepped."""
 
+    mode: Literal["fixed", "adaptive"] = "fixed"
+    """"fixed": every drop runs `max_steps` physics steps, as every drop of the original did (its
+    stop rule never fired: its parked shapes fell between its per-step re-pinnings, so some speed
+    was always 0.098 m/s); "adaptive": stop by the rule below, on the dropped shapes' speeds."""
+    engine: Literal["fast", "plain"] = "fast"
+    """"fast": the shapes not dropped yet sleep out of the simulation (MuJoCo's sleeping islands) and
+    a fixed settle runs in MuJoCo's own loop; "plain": every shape is simulated and every step is
+    taken from Python. Same heights (tests/stacking/test_stacking_fast_path.py)."""
     min_steps: int = Field(2, ge=0)
     """Physics steps always run after a drop."""
     max_steps: int = Field(300, ge=1)
@@ -18,6 +26,19 @@ class SettleConfig(Section):
     """Settled once every joint speed (m/s and rad/s) is below this ..."""
     still_steps: int = Field(3, ge=1)
     """... on this many consecutive steps."""
+
+
+class PhysicsConfig(Section):
+    """The table scene's physics; the defaults are the original's (reference §6.2)."""
+
+    rolling_friction: float = Field(0.25, ge=0)
+    """Rolling friction of every shape (metres: the torque that resists rolling per unit normal force).
+    At the original's 0.25 a ball of radius 0.37 m resting on another only rolls off once the contact
+    is 34 degrees off vertical; 0.005 lets round shapes roll off round ones (docs/stacking.md: heights)."""
+    scene: Literal["original", "table"] = "original"
+    """"original": the floor is an infinite plane at z = -0.5 (nothing falls off) with the original's
+    invisible walls at x = -3 and y = -4; "table": a 4 x 2 m table on a room floor, no walls, so shapes
+    can fall off and no longer count."""
 
 
 class StackingDatasetConfig(Section):
@@ -33,7 +54,7 @@ class StackingDatasetConfig(Section):
 
 class StackingConfig(Section):
     split_seed: NonNegativeInt = 0
-    """Seed of the split by scale; fixed across run seeds, so that every run is tested on the same shapes."""
+    """Seed of the "by_scale" split; fixed across run seeds, so that every run is tested on the same shapes."""
     observation: Literal["image", "state"] = "image"
     """84 x 84 grayscale frames from the fixed camera, or the poses of the shapes on the table (cheap)."""
     frame_stack: int = Field(4, ge=1)
@@ -42,4 +63,9 @@ class StackingConfig(Section):
     max_drops: int = Field(10, ge=1)
     """Steps in an episode, drops or repeats (the reference's episode length)."""
     settle: SettleConfig = SettleConfig()
+    physics: PhysicsConfig = PhysicsConfig()
+    split: Literal["original", "by_scale"] = "original"
+    """"original": the paper's `stack_rnd` split (405 train; its test half shuffled with RandomState(41)
+    into 202 validation and 203 test, as its code does); "by_scale": seeded by `split_seed`, the held-out
+    shapes halved type by type (405 / 200 / 205)."""
     dataset: StackingDatasetConfig = StackingDatasetConfig()

@@ -5,8 +5,8 @@ offers a set of shapes (20 by default); each step drops one of them at a chosen 
 current top of the tower and lets the simulation settle, or chooses to stop. Dropping a shape
 that was dropped already does nothing. After 10 steps, or on stop, the episode ends and the only
 reward is paid: half the mean height of the shapes high on the tower plus half the height of the
-highest one. `info["score"]` is the final tower height: the height of the highest shape's centre
-above the table top, the cylinders included (the original `ep_final_height`). The 10 steps are
+highest one. `info["score"]` is the final tower height: the height above the floor of the highest
+shape's body origin, the cylinders included (the original `ep_final_height`, max z + 0.5). The 10 steps are
 the task's budget, not a time limit: the reward is paid when they are spent, so the episode is
 `terminated` then, never `truncated`.
 
@@ -22,7 +22,7 @@ import gymnasium as gym
 import numpy as np
 
 from actgen.envs.action_sets import ActionSetSampler, UniformSets
-from actgen.envs.stacking.config import SettleConfig
+from actgen.envs.stacking.config import PhysicsConfig, SettleConfig
 from actgen.envs.stacking.mjcf import FIXED_CAMERA, TABLE_TOP_Z
 from actgen.envs.stacking.rendering import SceneRenderer, fixed_camera
 from actgen.envs.stacking.shapes import NUM_SHAPES, type_ids
@@ -38,7 +38,7 @@ CYLINDER_GAP_RANGE = (1.0, 1.6)
 SCENE_SLOTS = 2
 """Model slots 0 and 1 hold the cylinders; slot SCENE_SLOTS + i holds the set's shape i."""
 MEAN_HEIGHT_MIN_Z = 0.0
-"""Shapes whose centre is above this world z (0.5 m above the table top) count in the reward's mean term."""
+"""Shapes whose body origin is above this world z (0.5 m above the floor) count in the reward's mean term."""
 MEAN_WEIGHT, MAX_WEIGHT = 0.5, 0.5
 GRAY_WEIGHTS = np.array([0.299, 0.587, 0.114])
 """ITU-R BT.601 luma, as OpenCV's RGB-to-gray that the original's `wrap_deepmind` used."""
@@ -49,7 +49,8 @@ STATE_POSITION_BOUND = 10.0
 
 
 def final_reward(heights: np.ndarray) -> float:
-    """The reward at the end of an episode, from the heights above the table of the shapes on it (reference §6.3)."""
+    """The reward at the end of an episode, from the heights above the floor of the shapes on it (reference §6.3):
+    half the mean world z of the origins above z = 0, plus half the highest height."""
     if len(heights) == 0:
         return 0.0
     z = heights + TABLE_TOP_Z
@@ -59,7 +60,7 @@ def final_reward(heights: np.ndarray) -> float:
 
 
 def tower_height(heights: np.ndarray) -> float:
-    """The score: the height of the highest centre above the table top (0 with nothing on the table)."""
+    """The score: the height of the highest body origin above the floor (0 with nothing on it)."""
     return float(heights.max()) if len(heights) else 0.0
 
 
@@ -103,6 +104,7 @@ class StackingEnv(gym.Env):
         image_size: int = 84,
         max_drops: int = 10,
         settle: SettleConfig | None = None,
+        physics: PhysicsConfig | None = None,
         render_mode: str | None = None,
         render_size: int = 256,
     ):
@@ -115,6 +117,7 @@ class StackingEnv(gym.Env):
         self.image_size = image_size
         self.max_drops = max_drops
         self.settle_rule = settle or SettleConfig()
+        self.physics = physics or PhysicsConfig()
         self.render_mode = render_mode
         self.render_size = render_size
         self.action_space = gym.spaces.Dict(
@@ -138,9 +141,10 @@ class StackingEnv(gym.Env):
         centre = rng.uniform(*CYLINDER_CENTRE_RANGE)
         gap = rng.uniform(*CYLINDER_GAP_RANGE)
         buffer_size = max(self.image_size, self.render_size if self.render_mode else 0)
-        self.tower = Tower([cylinder, cylinder, *self.action_set], self.settle_rule, buffer_size)
-        self.tower.drop(0, centre - gap / 2)
-        self.tower.drop(1, centre + gap / 2)
+        self.tower = Tower([cylinder, cylinder, *self.action_set], self.settle_rule, buffer_size, self.physics)
+        self.tower.place(0, centre - gap / 2)
+        self.tower.place(1, centre + gap / 2)
+        self.tower.settle()
         self._camera = fixed_camera(self.tower.model, FIXED_CAMERA)
         self.steps = 0
         self.repeats = 0

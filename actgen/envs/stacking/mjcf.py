@@ -1,21 +1,13 @@
 """MJCF models of shape stacking: the table scene with an episode's shapes, and one shape alone.
 
-Reference §6.2 (`stack_xml.XML`) gives the physics (time step 0.01 s, MuJoCo's default Euler
-integrator, Newton solver and pyramidal friction cones; condim 6, sliding friction 2 and
-torsional friction 2 on every shape; a matte material with emission 0.25). Three things differ on
-purpose:
-
-- Rolling friction is 0.005 m, not 0.25 m. MuJoCo resists rolling with a torque of that length
-  times the normal force, so at 0.25 m a sphere of radius 0.37 m resting on another only rolls off
-  once the contact is 34 degrees off vertical: round shapes stacked like cubes.
-- The original floor was a MuJoCo plane, which is infinite for collisions, so nothing could fall
-  off (and its invisible walls, at x = -3 and behind at y = -4, kept shapes in view). Here the
-  table is a finite block whose top is at the original floor height (z = -0.5), on a room floor
-  below it, with no walls: a shape that misses the table or rolls off lands on the floor and does
-  not count towards the tower. The floor keeps the original's rolling friction, so that a ball
-  landing there stops instead of rolling away and holding every later settle to its step cap.
-- The fixed camera looks from -y (the original looked from +y), so world x runs left to right in
-  the image, and images are the right way up (the original policy saw them upside down).
+Reference §6.2 (`stack_xml.XML`) gives the physics, the default here: time step 0.01 s, MuJoCo's
+default Euler integrator, Newton solver and pyramidal friction cones; condim 6 and friction
+"2 2 0.25" (sliding, torsional, rolling) on every shape; an infinite floor plane at z = -0.5 and
+invisible walls at x = -3 and y = -4 (the original's "right" wall sits on its left one); a matte
+material with emission 0.25. `PhysicsConfig` names the deliberate departures (a lower rolling
+friction; a finite table on a room floor). On purpose, whatever the physics: the fixed camera looks
+from -y (the original looked from +y), so world x runs left to right in the image, and images are
+the right way up (the original policy saw them upside down).
 """
 
 from __future__ import annotations
@@ -24,17 +16,24 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from actgen.envs.stacking.shapes import Shape, unit_mesh
+from actgen.envs.stacking.config import PhysicsConfig
+from actgen.envs.stacking.shapes import NON_CONVEX_TYPES, Shape, unit_mesh
 
 TIMESTEP = 0.01
-FRICTION = "2 2 0.005"
-"""Sliding, torsional and rolling friction (reference "2 2 0.25"; see above for the rolling term)."""
+SLIDING_FRICTION, TORSIONAL_FRICTION = 2.0, 2.0
 FLOOR_FRICTION = "2 2 0.25"
-"""MuJoCo uses the larger coefficient of the two geoms in contact, so this holds whatever lands on the floor."""
+"""The room floor of the "table" scene: MuJoCo uses the larger coefficient of the two geoms in
+contact, so a ball that lands there stops instead of holding every later settle to its step cap."""
 CONDIM = 6
 EMISSION = 0.25
 TABLE_TOP_Z = -0.5
-"""The height of the table top (the original floor); heights are measured from it."""
+"""The height of the floor plane (the "table" scene's table top); heights are measured from it."""
+ORIGINAL_FLOOR_SIZE = (4.0, 2.0)
+"""The drawn extent of the original's floor plane (it collides as an infinite plane)."""
+ORIGINAL_FLOOR_RGBA = "0.9 0.9 0.9 1"
+WALL_HALF_SIZES = ((0.1, 2.0, 4.0), (0.1, 2.0, 4.0), (4.0, 0.1, 4.0))
+WALL_POSITIONS = ((-3.0, -1.0, 0.0), (-3.0, -1.0, 0.0), (0.0, -4.0, 2.0))
+"""The original's invisible walls: left, "right" (at the left one's place, as in the original) and back."""
 TABLE_HALF_SIZE = (2.0, 1.0, 0.5)
 """Half extents of the table block: x from -2 to 2 holds the action range [-1, 1] and both cylinders."""
 FLOOR_Z = TABLE_TOP_Z - 2 * TABLE_HALF_SIZE[2]
@@ -62,13 +61,17 @@ HIDDEN_GROUP = 3
 """Geoms in this group are not drawn (MuJoCo draws groups 0-2 by default)."""
 
 
-def scene_xml(shapes: Sequence[Shape], buffer_size: int) -> str:
-    """The table scene with `shapes` parked below the floor, collisions off and gravity compensated.
+def scene_xml(shapes: Sequence[Shape], buffer_size: int, physics: PhysicsConfig) -> str:
+    """The table scene with `shapes` parked below the floor, gravity compensated.
+
+    The shapes' collisions are compiled on (MuJoCo prepares a mesh's collision data only for a geom
+    that can collide: a cube compiled without collisions then rests on a single corner); the
+    `Tower` switches them off until each shape is dropped.
 
     `buffer_size` is the side of the offscreen framebuffer (at least the largest render).
     """
-    bodies = "\n    ".join(_parked_body(shape, slot) for slot, shape in enumerate(shapes))
-    x, y, z = TABLE_HALF_SIZE
+    friction = f'friction="{SLIDING_FRICTION} {TORSIONAL_FRICTION} {physics.rolling_friction}"'
+    bodies = "\n    ".join(_parked_body(shape, slot, friction) for slot, shape in enumerate(shapes))
     lights = "\n".join(f'<light pos="{_vector(p)}" dir="0 1 0" diffuse="{LIGHT_DIFFUSE} {LIGHT_DIFFUSE} {LIGHT_DIFFUSE}"/>' for p in LIGHT_POSITIONS)
     return f"""<mujoco model="stacking">
   <compiler angle="radian"/>
@@ -80,11 +83,26 @@ def scene_xml(shapes: Sequence[Shape], buffer_size: int) -> str:
   <worldbody>
     {lights}
     <camera name="{FIXED_CAMERA}" pos="{_vector(CAMERA_POSITION)}" xyaxes="1 0 0 0 0 1"/>
-    <geom name="floor" type="plane" size="{FLOOR_HALF_SIZE} {FLOOR_HALF_SIZE} {FLOOR_TILE}" pos="0 0 {FLOOR_Z}" rgba="{FLOOR_RGBA}" friction="{FLOOR_FRICTION}"/>
-    <geom name="table" type="box" size="{x} {y} {z}" pos="0 0 {TABLE_TOP_Z - z}" rgba="{TABLE_RGBA}"/>
+    {_ground(physics.scene)}
     {bodies}
   </worldbody>
 </mujoco>"""
+
+
+def _ground(scene: str) -> str:
+    if scene == "table":
+        x, y, z = TABLE_HALF_SIZE
+        return (
+            f'<geom name="floor" type="plane" size="{FLOOR_HALF_SIZE} {FLOOR_HALF_SIZE} {FLOOR_TILE}" pos="0 0 {FLOOR_Z}" '
+            f'rgba="{FLOOR_RGBA}" friction="{FLOOR_FRICTION}"/>\n    '
+            f'<geom name="table" type="box" size="{x} {y} {z}" pos="0 0 {TABLE_TOP_Z - z}" rgba="{TABLE_RGBA}"/>'
+        )
+    walls = "\n    ".join(
+        f'<geom name="wall{i}" type="box" size="{_vector(size)}" pos="{_vector(position)}" group="{HIDDEN_GROUP}" rgba="0 0 0 0"/>'
+        for i, (size, position) in enumerate(zip(WALL_HALF_SIZES, WALL_POSITIONS))
+    )
+    width, depth = ORIGINAL_FLOOR_SIZE
+    return f'{walls}\n    <geom name="floor" type="plane" size="{width} {depth} {FLOOR_TILE}" pos="0 0 {TABLE_TOP_Z}" rgba="{ORIGINAL_FLOOR_RGBA}"/>'
 
 
 def single_shape_xml(shape: Shape, buffer_size: int) -> str:
@@ -98,7 +116,7 @@ def single_shape_xml(shape: Shape, buffer_size: int) -> str:
   <worldbody>
     <light pos="0 0 4" dir="0 0 -1" diffuse="0.6 0.6 0.6"/>
     <body name="{slot_name(0)}">
-      {_geoms(shape, 0, collisions=False)}
+      {_geoms(shape, 0, "", collisions=False)}
     </body>
   </worldbody>
 </mujoco>"""
@@ -128,41 +146,41 @@ def _assets(shapes: Sequence[Shape]) -> str:
         if shape.type.primitive is None:
             mesh = unit_mesh(shape.type.name)
             vertices = " ".join(f"{v:.6g}" for v in (mesh.vertices * shape.scale).ravel())
-            if mesh.faces is None:
-                parts.append(f'<mesh name="{shape.name}" vertex="{vertices}"/>')
-            else:
-                faces = " ".join(str(i) for i in mesh.faces.ravel())
-                # MuJoCo's default ("legacy") inertia overcounts the volume of a non-convex mesh.
-                parts.append(f'<mesh name="{shape.name}" vertex="{vertices}" face="{faces}" inertia="exact"/>')
+            faces = " ".join(str(i) for i in mesh.faces.ravel())
+            parts.append(f'<mesh name="{shape.name}" vertex="{vertices}" face="{faces}"/>')
+            if shape.type.name in NON_CONVEX_TYPES:
                 parts.append(f'<mesh name="{shape.name}-hull" vertex="{vertices}"/>')
     return "\n    ".join(parts)
 
 
-def _geoms(shape: Shape, slot: int, collisions: bool) -> str:
+def _geoms(shape: Shape, slot: int, friction: str, collisions: bool) -> str:
     """The shape's geom; a non-convex mesh also gets an invisible massless hull that does its collisions.
 
     MuJoCo collides a mesh as its convex hull either way, but finds only one contact point between
     a non-convex mesh and a box, so arches and hats rocked on the table for ever.
     """
     rotation = f'quat="{_vector((np.cos(shape.angle / 2), 0.0, 0.0, np.sin(shape.angle / 2)))}"'
-    physics = f'condim="{CONDIM}" friction="{FRICTION}"'
-    off = 'contype="0" conaffinity="0"'
+    physics = f'condim="{CONDIM}" {friction}'
     if shape.type.primitive is not None:
         form = f'type="{shape.type.primitive}" size="{shape.scale:.6g} {shape.scale:.6g}"'
-        return f'<geom name="{slot_name(slot)}" {form} {rotation} material="{shape.name}" {physics} {off}/>'
-    geom = f'<geom name="{slot_name(slot)}" type="mesh" mesh="{shape.name}" {rotation} material="{shape.name}" {physics} {off}/>'
-    if unit_mesh(shape.type.name).faces is None or not collisions:
+        return f'<geom name="{slot_name(slot)}" {form} {rotation} material="{shape.name}" {physics}/>'
+    geom = f'<geom name="{slot_name(slot)}" type="mesh" mesh="{shape.name}" {rotation} material="{shape.name}" {physics}/>'
+    if shape.type.name not in NON_CONVEX_TYPES or not collisions:
         return geom
-    hull = f'<geom name="{hull_name(slot)}" type="mesh" mesh="{shape.name}-hull" {rotation} density="0" group="{HIDDEN_GROUP}" {physics} {off}/>'
+    hull = f'<geom name="{hull_name(slot)}" type="mesh" mesh="{shape.name}-hull" {rotation} density="0" group="{HIDDEN_GROUP}" {physics}/>'
     return geom + hull
 
 
-def _parked_body(shape: Shape, slot: int) -> str:
-    park_z = -PARK_SPACING * (slot + 1)
+def _parked_body(shape: Shape, slot: int, friction: str) -> str:
     return (
-        f'<body name="{slot_name(slot)}" pos="0 0 {park_z}" gravcomp="1">'
-        f'<freejoint name="{slot_name(slot)}"/>{_geoms(shape, slot, collisions=True)}</body>'
+        f'<body name="{slot_name(slot)}" pos="0 0 {park_z(slot)}" gravcomp="1">'
+        f'<freejoint name="{slot_name(slot)}"/>{_geoms(shape, slot, friction, collisions=True)}</body>'
     )
+
+
+def park_z(slot: int) -> float:
+    """The height at which the shape of `slot` waits until it is dropped."""
+    return -PARK_SPACING * (slot + 1)
 
 
 def _vector(values: Sequence[float]) -> str:

@@ -8,18 +8,21 @@ in the original order (sphere, capsule, cylinder), so ids 720-809 are the origin
 (the reference notes' "0-659" for the meshes miscounts: 11 types x 60 + 2 cones x 30 = 720). Within a
 type, id = first id of the type + scale index * rotations + rotation index.
 
-The original shipped the meshes as STL files; here each is generated from its name. Unit meshes
-span +-1 on every axis except where the reference says +-2 (arch, half and horizontal rectangle
-in x; rectangle and tall triangle in z). Prisms are extruded along y from a profile in the x-z
-plane, the plane the fixed camera looks at. MuJoCo collides meshes as their convex hulls, as the
-original did (the arch and the hat collide as their hulls).
+The meshes are the original's (its 13 STL files as vertex and triangle lists,
+`actgen/data/stacking/meshes.json`), in its unit coordinates: the body origin of a shape is the
+file's origin (the hat's is at its base, the dome's at its middle), which is what heights are
+measured from. MuJoCo collides meshes as their convex hulls, as the original did (the arch
+collides as its hull). The original's ids follow its file system's order of the mesh files;
+`ORIGINAL_TYPE_ORDER` recovers that order and `original_ids_to_ours` maps its ids to these.
 """
 
 from __future__ import annotations
 
 import colorsys
+import json
 from dataclasses import dataclass
 from functools import cache
+from importlib import resources
 
 import numpy as np
 
@@ -30,10 +33,6 @@ COLOUR_SEED = 42
 COLOUR_SATURATION = (0.5, 1.0)
 COLOUR_VALUE = (0.5, 1.0)
 """Colours are HSV with uniform hue and these ranges of saturation and value (reference §6.1)."""
-CONE_SEGMENTS = 10
-CONE_HIRES_SEGMENTS = 40
-ROUND_PROFILE_SEGMENTS = 24
-"""Segments of the curved profiles (dome, arch opening)."""
 
 
 @dataclass(frozen=True)
@@ -90,6 +89,19 @@ TYPE_NAMES = [shape_type.name for shape_type in SHAPE_TYPES]
 NUM_SHAPES = sum(shape_type.count for shape_type in SHAPE_TYPES)
 
 
+ORIGINAL_TYPE_ORDER = (
+    "middle_triangle", "hat", "triangle", "tall_triangle", "horizontal_rectangle", "dome", "cone-hires",
+    "cone", "tetrahedron", "arch", "rectangle", "half_rectangle", "cube", "sphere", "capsule", "cylinder",
+)
+"""The order of the types in the original's shape list, so in its ids (`os.listdir` of its mesh folder there).
+
+Read from its `stack_full` split files, which list each type's ids type by type in an order its
+code names (train: dome, rectangle, half_rectangle, capsule, triangle, arch, tall_triangle, sphere;
+test: hat, cylinder, tetrahedron, ...): each type's ids there are one contiguous block, which
+places every type. The blocks' structure in `stack_rnd` (a type's train ids are whole scales, runs
+of 10, 6 or 1 rotations) agrees with it for all 16 types."""
+
+
 @dataclass(frozen=True)
 class Shape:
     id: int
@@ -128,6 +140,19 @@ def type_ids(name: str) -> np.ndarray:
     return np.array([s.id for s in all_shapes() if s.type.name == name], dtype=np.int64)
 
 
+def original_ids_to_ours() -> np.ndarray:
+    """`ours[original_id]`: the id here of the shape the original numbered `original_id`, int64 [810]."""
+    first = {name: int(type_ids(name)[0]) for name in TYPE_NAMES}
+    ours = []
+    for name in ORIGINAL_TYPE_ORDER:
+        ours.extend(range(first[name], first[name] + _type(name).count))
+    return np.array(ours, dtype=np.int64)
+
+
+def _type(name: str) -> ShapeType:
+    return SHAPE_TYPES[TYPE_NAMES.index(name)]
+
+
 def ground_truth_features() -> np.ndarray:
     """[scale, rotation angle, one-hot type] of every shape (reference: `--gt-embs`): float32 [810, 18]."""
     features = np.zeros((NUM_SHAPES, 2 + len(SHAPE_TYPES)), dtype=np.float32)
@@ -148,103 +173,23 @@ def _colours(count: int) -> list[tuple[float, float, float, float]]:
 
 @dataclass(frozen=True)
 class Mesh:
-    """A closed triangle mesh; `faces` is None for a convex solid (MuJoCo takes the hull of the vertices)."""
+    """A closed triangle mesh in the original's unit coordinates (the body origin is the file's origin)."""
 
     vertices: np.ndarray
-    faces: np.ndarray | None = None
+    faces: np.ndarray
+
+
+NON_CONVEX_TYPES = frozenset({"arch"})
+"""Mesh types that are not their own convex hull (the arch's opening); MuJoCo collides every mesh as its hull."""
 
 
 @cache
 def unit_mesh(type_name: str) -> Mesh:
-    """The mesh of a type at scale 1."""
-    return _MESH_BUILDERS[type_name]()
+    """The original's mesh of a type at scale 1 (`actgen/data/stacking/meshes.json`, read from its STL files)."""
+    entry = _original_meshes()[type_name]
+    return Mesh(np.array(entry["vertices"], dtype=np.float64), np.array(entry["faces"], dtype=np.int64))
 
 
-def _box(half_x: float, half_y: float, half_z: float) -> Mesh:
-    corners = np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)], dtype=np.float64)
-    return Mesh(corners * [half_x, half_y, half_z])
-
-
-def _prism(profile_xz: np.ndarray, half_y: float = 1.0) -> Mesh:
-    """A convex profile in the x-z plane extruded along y."""
-    front = np.column_stack([profile_xz[:, 0], np.full(len(profile_xz), -half_y), profile_xz[:, 1]])
-    back = front * [1, -1, 1]
-    return Mesh(np.concatenate([front, back]))
-
-
-def _cone(segments: int) -> Mesh:
-    angles = np.linspace(0, 2 * np.pi, segments, endpoint=False)
-    base = np.column_stack([np.cos(angles), np.sin(angles), np.full(segments, -1.0)])
-    return Mesh(np.concatenate([base, [[0.0, 0.0, 1.0]]]))
-
-
-def _tetrahedron() -> Mesh:
-    """An equilateral triangle on the table (z = -1) and its apex above its centre."""
-    angles = np.pi / 2 + np.arange(3) * 2 * np.pi / 3
-    base = np.column_stack([np.cos(angles), np.sin(angles), np.full(3, -1.0)])
-    return Mesh(np.concatenate([base, [[0.0, 0.0, 1.0]]]))
-
-
-def _dome() -> Mesh:
-    """A half cylinder lying on its flat face: a semicircle of radius 1 in the x-z plane."""
-    angles = np.linspace(0, np.pi, ROUND_PROFILE_SEGMENTS + 1)
-    return _prism(np.column_stack([np.cos(angles), np.sin(angles)]))
-
-
-def _extruded_columns(x: np.ndarray, bottom: np.ndarray, top: np.ndarray, half_y: float = 1.0) -> Mesh:
-    """A solid whose section at each x (increasing) runs from `bottom` to `top` in z, extruded along y.
-
-    The profile is cut into vertical strips between consecutive x samples, each a convex
-    quadrilateral, which closes the mesh for profiles that are not convex: the arch (a curved
-    opening underneath) and the hat (a crown on a brim).
-    """
-    n = len(x)
-    vertices = []
-    for y in (-half_y, half_y):
-        vertices += [[xi, y, zi] for xi, zi in zip(x, bottom)]
-        vertices += [[xi, y, zi] for xi, zi in zip(x, top)]
-    front_bottom, front_top, back_bottom, back_top = (np.arange(n) + k * n for k in range(4))
-    faces = []
-    for i in range(n - 1):
-        j = i + 1
-        faces += [[front_bottom[i], front_bottom[j], front_top[j]], [front_bottom[i], front_top[j], front_top[i]]]
-        faces += [[back_bottom[i], back_top[j], back_bottom[j]], [back_bottom[i], back_top[i], back_top[j]]]
-        faces += [[front_top[i], front_top[j], back_top[j]], [front_top[i], back_top[j], back_top[i]]]
-        faces += [[front_bottom[i], back_bottom[j], front_bottom[j]], [front_bottom[i], back_bottom[i], back_bottom[j]]]
-    left = [front_bottom[0], front_top[0], back_top[0], back_bottom[0]]
-    right = [front_bottom[-1], back_bottom[-1], back_top[-1], front_top[-1]]
-    for quad in (left, right):
-        faces += [[quad[0], quad[1], quad[2]], [quad[0], quad[2], quad[3]]]
-    return Mesh(np.array(vertices, dtype=np.float64), np.array(faces, dtype=np.int64))
-
-
-def _arch() -> Mesh:
-    """A 4 x 2 x 2 block with a semicircular opening of radius 1 underneath."""
-    angles = np.linspace(np.pi, 0, ROUND_PROFILE_SEGMENTS + 1)
-    x = np.concatenate([[-2.0], np.cos(angles), [2.0]])
-    bottom = np.concatenate([[-1.0], np.sin(angles) - 1.0, [-1.0]])
-    return _extruded_columns(x, bottom, np.ones_like(x))
-
-
-def _hat() -> Mesh:
-    """A hat seen from the side: a 2 x 2 x 0.5 brim under a crown 1 to 1.2 wide and 1.5 tall."""
-    x = np.array([-1.0, -0.6, -0.5, 0.5, 0.6, 1.0])
-    top = np.array([-0.5, -0.5, 1.0, 1.0, -0.5, -0.5])
-    return _extruded_columns(x, np.full_like(x, -1.0), top)
-
-
-_MESH_BUILDERS = {
-    "arch": _arch,
-    "cone": lambda: _cone(CONE_SEGMENTS),
-    "cone-hires": lambda: _cone(CONE_HIRES_SEGMENTS),
-    "cube": lambda: _box(1, 1, 1),
-    "dome": _dome,
-    "half_rectangle": lambda: _box(2, 1, 0.5),
-    "hat": _hat,
-    "horizontal_rectangle": lambda: _box(2, 1, 1),
-    "middle_triangle": lambda: _prism(np.array([[-1.0, -1.0], [1.0, -1.0], [0.0, 1.0]])),
-    "rectangle": lambda: _box(1, 1, 2),
-    "tall_triangle": lambda: _prism(np.array([[-1.0, -2.0], [1.0, -2.0], [-1.0, 2.0]])),
-    "tetrahedron": _tetrahedron,
-    "triangle": lambda: _prism(np.array([[-1.0, -1.0], [1.0, -1.0], [-1.0, 1.0]])),
-}
+@cache
+def _original_meshes() -> dict:
+    return json.loads(resources.files("actgen.data").joinpath("stacking", "meshes.json").read_text())

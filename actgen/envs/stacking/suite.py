@@ -19,7 +19,7 @@ from actgen.envs.stacking.env import StackingEnv, observation_space
 from actgen.envs.stacking.shapes import NUM_SHAPES, SHAPE_TYPES
 from actgen.envs.suite import EnvSuite
 from actgen.runs import RunDir
-from actgen.splits import Splits
+from actgen.splits import Splits, reference_splits
 
 DATASET_DIR = "stacking-images"
 
@@ -42,6 +42,13 @@ def scale_splits(seed: int) -> Splits:
     return Splits(*(np.sort(np.concatenate(part)).astype(np.int64) for part in (train, val, test)))
 
 
+def original_splits() -> Splits:
+    """The paper's `stack_rnd` split in this module's ids (validation and test as its code halves its test list)."""
+    reference = reference_splits("stack_rnd")
+    ours = shapes.original_ids_to_ours()
+    return Splits(train=np.sort(ours[reference.train]), val=np.sort(ours[reference.val]), test=np.sort(ours[reference.test]))
+
+
 def make_env(config: StackingConfig, sampler: ActionSetSampler | None = None, render_mode: str | None = None) -> StackingEnv:
     """A `StackingEnv` with the settings of `config`."""
     return StackingEnv(
@@ -51,6 +58,7 @@ def make_env(config: StackingConfig, sampler: ActionSetSampler | None = None, re
         image_size=config.image_size,
         max_drops=config.max_drops,
         settle=config.settle,
+        physics=config.physics,
         render_mode=render_mode,
     )
 
@@ -73,6 +81,8 @@ class StackingSuite(EnvSuite):
         return observation_space(config.observation, config.frame_stack, config.image_size, run.sampling.set_size)
 
     def splits(self, run: RunConfig) -> Splits:
+        if run.stacking.split == "original":
+            return original_splits()
         return scale_splits(run.stacking.split_seed)
 
     def generate_datasets(self, run: RunConfig, run_dir: Path, progress: bool = True) -> None:
