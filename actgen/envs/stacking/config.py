@@ -33,8 +33,8 @@ class PhysicsConfig(Section):
 
     rolling_friction: float = Field(0.25, ge=0)
     """Rolling friction of every shape (metres: the torque that resists rolling per unit normal force).
-    At the original's 0.25 a ball of radius 0.37 m resting on another only rolls off once the contact
-    is 34 degrees off vertical; 0.005 lets round shapes roll off round ones (docs/stacking.md: heights)."""
+    At the original's 0.25 a ball of radius 0.37 m set on an equal ball 0.5 degrees off centre stays on
+    it; at 0.005 it rolls off (docs/stacking.md gives the effect on the policies' heights)."""
     scene: Literal["original", "table"] = "original"
     """"original": the floor is an infinite plane at z = -0.5 (nothing falls off) with the original's
     invisible walls at x = -3 and y = -4; "table": a 4 x 2 m table on a room floor, no walls, so shapes

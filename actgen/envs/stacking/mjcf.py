@@ -145,7 +145,7 @@ def _assets(shapes: Sequence[Shape]) -> str:
         parts.append(f'<material name="{shape.name}" rgba="{_vector(shape.rgba)}" specular="0" shininess="0" emission="{EMISSION}"/>')
         if shape.type.primitive is None:
             mesh = unit_mesh(shape.type.name)
-            vertices = " ".join(f"{v:.6g}" for v in (mesh.vertices * shape.scale).ravel())
+            vertices = " ".join(f"{v:.12g}" for v in (mesh.vertices * shape.scale).ravel())
             faces = " ".join(str(i) for i in mesh.faces.ravel())
             parts.append(f'<mesh name="{shape.name}" vertex="{vertices}" face="{faces}"/>')
             if shape.type.name in NON_CONVEX_TYPES:

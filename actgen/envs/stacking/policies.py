@@ -14,7 +14,7 @@ import numpy as np
 from actgen.envs.stacking.env import SCENE_SLOTS, StackingEnv
 from actgen.envs.stacking.shapes import NUM_SHAPES, all_shapes, unit_mesh
 
-FLAT_TOPPED_TYPES = frozenset({"cube", "rectangle", "half_rectangle", "horizontal_rectangle", "arch", "hat", "cylinder"})
+FLAT_TOPPED_TYPES = frozenset({"cube", "rectangle", "half_rectangle", "horizontal_rectangle", "arch", "cylinder"})
 """Types whose hull has a flat horizontal top and bottom, so that another shape can rest on them."""
 
 
