@@ -25,6 +25,7 @@ examples:
   actgen datasets --env gridworld --preset smoke --run runs/try
   actgen embed --env gridworld --preset smoke --run runs/try
   actgen eval --run runs/gridworld-local-s1 --split test --episodes 500
+  actgen baseline --env stacking --policy heuristic --run runs/stacking-heuristic --episodes 200
   actgen replay runs/gridworld-local-s1/record
 
 exit status: 0 done, 2 a user error (a bad flag, config or file), 130 interrupted."""
@@ -80,6 +81,13 @@ def _parser() -> argparse.ArgumentParser:
     evaluate.add_argument("--version", type=int, default=None, metavar="N",
                           help="with --from-mcap: the recorded weights version to evaluate (default: the last recorded)")
     evaluate.set_defaults(command=_eval)
+
+    baseline = commands.add_parser("baseline", help="score a scripted player (such as random or heuristic) on every split, into results.json")
+    _add_run_options(baseline)
+    baseline.add_argument("--policy", required=True, metavar="NAME", help="the scripted player (stacking: random, heuristic)")
+    baseline.add_argument("--episodes", type=positive_int, default=None,
+                          help="episodes per split, at least 1 (default: the preset's final evaluation count)")
+    baseline.set_defaults(command=_baseline)
 
     replay = commands.add_parser("replay", help="turn a recorded run (MCAP) into a rerun recording, as the live viewer does")
     replay.add_argument("files", type=Path, nargs="+", metavar="FILE", help=".mcap files of one run, or its record/ directory")
@@ -167,6 +175,22 @@ def _eval(args: argparse.Namespace) -> int:
     result = SplitEvaluator(config, table)(tensors, args.split, episodes)
     print(f"{config.env} {args.split} ({which}, version {version}): {result.score:.4f} ± {result.ci95:.4f} "
           f"over {result.episodes} episodes (mean return {result.episode_return:.4f})")
+    return 0
+
+
+def _baseline(args: argparse.Namespace) -> int:
+    from actgen.baseline import run_baseline
+    from actgen.runs import RunDir
+
+    config = _prepare_run(args)
+    episodes = config.evaluator.final_episodes if args.episodes is None else args.episodes
+
+    def announce(split, result) -> None:
+        print(f"{config.env} {args.policy} {split}: {result.score:.4f} ± {result.ci95:.4f} "
+              f"(95% {result.interval} interval) over {result.episodes} episodes (mean return {result.episode_return:.4f})", flush=True)
+
+    run_baseline(config, RunDir(args.run), args.policy, episodes, announce)
+    print(f"wrote {RunDir(args.run).results}")
     return 0
 
 

@@ -11,7 +11,11 @@ from functools import cache
 import gymnasium as gym
 import numpy as np
 
+from actgen.baseline import Baselines
+from actgen.config import RunConfig
+from actgen.envs.action_sets import UniformSets
 from actgen.envs.stacking.env import SCENE_SLOTS, StackingEnv
+from actgen.envs.stacking.suite import make_env
 from actgen.envs.stacking.shapes import NUM_SHAPES, all_shapes, unit_mesh
 
 FLAT_TOPPED_TYPES = frozenset({"cube", "rectangle", "half_rectangle", "horizontal_rectangle", "arch", "cylinder"})
@@ -64,12 +68,12 @@ class RandomPolicy:
         return self.space.sample()
 
 
-def run_episode(env: gym.Env, policy, seed: int) -> tuple[float, float]:
-    """One episode from `reset(seed=seed)`: (score, return)."""
-    obs, _ = env.reset(seed=seed)
-    total = 0.0
-    while True:
-        obs, reward, terminated, truncated, info = env.step(policy(obs))
-        total += reward
-        if terminated or truncated:
-            return info["score"], total
+def _split_env(run: RunConfig, actions: np.ndarray) -> StackingEnv:
+    return make_env(run.stacking, UniformSets(actions, run.sampling.eval_set_size))
+
+
+BASELINES = Baselines(
+    make_env=_split_env,
+    players={"random": lambda env, seed: RandomPolicy(env, seed), "heuristic": lambda env, seed: FlatFirstPolicy(env)},
+)
+"""`actgen baseline --env stacking --policy random|heuristic`."""
