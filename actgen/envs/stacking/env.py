@@ -1,9 +1,10 @@
 """Shape stacking as a gymnasium env (`actgen/Stacking-v0`): the paper's `StackEnvSimplestMoving`.
 
-Two identical cylinders stand at random on a table (reference §6.3, MovingShapes). Each episode
+Two identical cylinders stand at random on the floor (reference §6.3, MovingShapes). Each episode
 offers a set of shapes (20 by default); each step drops one of them at a chosen x above the
-current top of the tower and lets the simulation settle, or chooses to stop. Dropping a shape
-that was dropped already does nothing. After 10 steps, or on stop, the episode ends and the only
+current top of the tower, or chooses to stop, and lets the simulation settle (every step, as the
+original: a stop or a repeat settles too). Dropping a shape that was dropped already does nothing
+else. After 10 steps, or on stop, the episode ends and the only
 reward is paid: half the mean height of the shapes high on the tower plus half the height of the
 highest one. `info["score"]` is the final tower height: the height above the floor of the highest
 shape's body origin, the cylinders included (the original `ep_final_height`, max z + 0.5). The 10 steps are
@@ -165,7 +166,9 @@ class StackingEnv(gym.Env):
             if self.tower.dropped[slot]:
                 self.repeats += 1
             else:
-                self.tower.drop(slot, float(np.clip(np.asarray(action["x"]).reshape(-1)[0], -1.0, 1.0)))
+                self.tower.place(slot, float(np.clip(np.asarray(action["x"]).reshape(-1)[0], -1.0, 1.0)))
+        # The original settles after every step, a stop or a repeat too (the tower may still be moving).
+        self.tower.settle()
         self.steps += 1
         terminated = stop or self.steps >= self.max_drops
         if self.observation_kind == "image":
