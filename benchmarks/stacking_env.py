@@ -16,7 +16,7 @@ each setting, so that the figures of one run compare as ratios on a shared machi
 
 An agent step is a drop and its settling (plus the 84 x 84 render of image observations); the costs
 inside it are printed too: a reset (building the episode's model, settling the two cylinders),
-physics steps per drop, and one 84 x 84 render.
+physics steps per agent step (a stop or a repeat settles too), and one 84 x 84 render.
 """
 
 from __future__ import annotations
@@ -48,8 +48,7 @@ class Tally:
     env: StackingEnv
     policy: RandomPolicy
     steps: int = 0
-    drops: int = 0
-    drop_physics: int = 0
+    step_physics: int = 0
     reset_seconds: float = 0.0
     step_seconds: float = 0.0
 
@@ -62,11 +61,10 @@ class Tally:
         terminated = False
         while not terminated:
             start = time.perf_counter()
-            obs, _, terminated, _, info = env.step(self.policy(obs))
+            obs, _, terminated, _, _ = env.step(self.policy(obs))
             self.step_seconds += time.perf_counter() - start
             self.steps += 1
-        self.drops += info["drops"]
-        self.drop_physics += env.tower.physics_steps - after_reset
+        self.step_physics += env.tower.physics_steps - after_reset
 
     def figures(self, episodes: int) -> dict[str, float]:
         start = time.perf_counter()
@@ -77,7 +75,7 @@ class Tally:
             "agent steps/s": self.steps / (self.reset_seconds + self.step_seconds),
             "reset ms": self.reset_seconds / episodes * 1e3,
             "step ms": self.step_seconds / self.steps * 1e3,
-            "physics steps per drop": self.drop_physics / max(self.drops, 1),
+            "physics steps per step": self.step_physics / self.steps,
             "render ms": render_seconds / RENDERS * 1e3,
         }
 

@@ -4,8 +4,8 @@
 
 Episode i of every policy and physics starts from `reset(seed=i)`, so all see the same cylinders and
 the same 20 shapes (drawn from all 810). Prints the mean final tower height (the env's score) with
-the 95% interval of the mean (`actgen.policy.evaluate.summarise`), the mean physics steps per drop
-and the wall time, per physics and policy:
+the 95% interval of the mean (`actgen.policy.evaluate.summarise`), the physics steps per agent step
+(the reset's settle included) and the wall time, per physics and policy:
 
 - original: the defaults (rolling friction 0.25, the floor plane and walls, 300 steps a drop);
 - rolling 0.005, table, adaptive settle: one departure each (`PhysicsConfig`, `SettleConfig`);
@@ -46,17 +46,17 @@ def main() -> None:
         env = StackingEnv(observation=args.observation, physics=physics, settle=settle)
         for name, policy in {"heuristic": FlatFirstPolicy(env), "random": RandomPolicy(env, seed=0)}.items():
             start = time.perf_counter()
-            outcomes, drops, physics_steps = [], 0, 0
+            outcomes, steps, physics_steps = [], 0, 0
             for seed in range(args.episodes):
                 outcomes.append(play_episode(env, policy, seed))
-                drops += env.tower.dropped.sum()
+                steps += env.steps
                 physics_steps += env.tower.physics_steps
             scores, returns = np.array(outcomes).T
             result = summarise(scores, returns)
             print(
                 f"{variant:>15} {name:>9}: height {result.score:.3f} m (95% {result.low:.3f}-{result.high:.3f}), "
-                f"median {np.median(scores):.3f}, return {result.episode_return:.3f}, {physics_steps / drops:.0f} physics steps a drop "
-                f"(cylinders included), {args.episodes} episodes (seeds 0-{args.episodes - 1}), {time.perf_counter() - start:.1f} s",
+                f"median {np.median(scores):.3f}, return {result.episode_return:.3f}, {physics_steps / steps:.0f} physics steps a step "
+                f"(the reset's included), {args.episodes} episodes (seeds 0-{args.episodes - 1}), {time.perf_counter() - start:.1f} s",
                 flush=True,
             )
         env.close()
