@@ -10,7 +10,7 @@ from actgen.envs.stacking.policies import FLAT_TOPPED_TYPES, FlatFirstPolicy, Ra
 
 EPISODES = 10
 MARGIN = 0.5
-"""Metres; over 100 episodes the two means differ by about 2 m (benchmarks/stacking_policies.py)."""
+"""Metres; over 100 episodes the two means differ by 1.4 m (benchmarks/stacking_policies.py, the original physics)."""
 
 
 def test_the_flat_first_heuristic_beats_a_random_policy_by_a_margin():
