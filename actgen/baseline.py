@@ -9,7 +9,8 @@ success rate, the normal interval of the mean otherwise (tower heights).
 
 An env offers players through `PLAYERS`: the import path of a `Baselines`, which makes a gym env
 whose episodes draw their sets from given actions and names the players, each built from that env
-and a seed and called with an observation for the next action. A player may read the env's own
+and a seed and called with an observation for the next action. A player that needs an env of its
+own (CREATE's scripts place tools of every split) names it in `own_envs`. A player may read the env's own
 state (the stacking heuristic knows every shape's geometry): these are yardsticks, not learners.
 """
 
@@ -18,7 +19,7 @@ from __future__ import annotations
 import importlib
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import gymnasium as gym
@@ -33,7 +34,7 @@ from actgen.splits import SPLIT_NAMES
 
 Player = Callable[[Any], Any]
 """The next action for an observation."""
-PLAYERS = {"stacking": "actgen.envs.stacking.policies:BASELINES"}
+PLAYERS = {"stacking": "actgen.envs.stacking.policies:BASELINES", "create": "actgen.envs.create.scripted:BASELINES"}
 """Each env's `Baselines`, as "module:attribute"."""
 
 
@@ -43,6 +44,19 @@ class Baselines:
     """A gym env of the run's settings whose every episode offers a set drawn from these action ids."""
     players: Mapping[str, Callable[[gym.Env, int], Player]]
     """Each player by name, built from the env and a seed."""
+    own_envs: Mapping[str, Callable[[RunConfig, np.ndarray], gym.Env]] = field(default_factory=dict)
+    """The env of a player that does not play in `make_env`'s, by the player's name."""
+
+
+class RandomPlayer:
+    """Uniform over the env's whole action space (the set's actions, a stop, parameters)."""
+
+    def __init__(self, env: gym.Env, seed: int):
+        self.space = env.action_space
+        self.space.seed(seed)
+
+    def __call__(self, obs: Any) -> Any:
+        return self.space.sample()
 
 
 def baselines(env: str) -> Baselines:
@@ -70,7 +84,7 @@ def evaluate_player(run: RunConfig, policy: str, split: str, episodes: int) -> E
     if policy not in offered.players:
         raise UserError(f"the {run.env} env has no scripted player {policy!r}; choose one of: {', '.join(offered.players)}")
     actions = get_suite(run.env).splits(run).ids(split)
-    env = offered.make_env(run, actions)
+    env = offered.own_envs.get(policy, offered.make_env)(run, actions)
     seed = run.seed * 1000 + SPLIT_SEED_OFFSET[split]
     player = offered.players[policy](env, seed)
     try:

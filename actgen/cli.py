@@ -84,7 +84,7 @@ def _parser() -> argparse.ArgumentParser:
 
     baseline = commands.add_parser("baseline", help="score a scripted player (such as random or heuristic) on every split, into results.json")
     _add_run_options(baseline)
-    baseline.add_argument("--policy", required=True, metavar="NAME", help="the scripted player (stacking: random, heuristic)")
+    baseline.add_argument("--policy", required=True, metavar="NAME", help="the scripted player (stacking: random, heuristic; create: random, scripted)")
     baseline.add_argument("--episodes", type=positive_int, default=None,
                           help="episodes per split, at least 1 (default: the preset's final evaluation count)")
     baseline.set_defaults(command=_baseline)

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from actgen.envs.stacking import gl
 from actgen.envs.stacking.config import PhysicsConfig, SettleConfig
 from actgen.envs.stacking.env import StackingEnv
-from actgen.envs.stacking.policies import RandomPolicy
+from actgen.baseline import RandomPlayer
 
 RENDERS = 200
 ORIGINAL = PhysicsConfig()
@@ -46,7 +46,7 @@ class Tally:
     """Time and counts of one setting's episodes."""
 
     env: StackingEnv
-    policy: RandomPolicy
+    policy: RandomPlayer
     steps: int = 0
     step_physics: int = 0
     reset_seconds: float = 0.0
@@ -85,7 +85,7 @@ def measure(observation: str, episodes: int) -> dict[str, dict[str, float]]:
     tallies = {}
     for name, (settle, physics) in SETTINGS.items():
         env = StackingEnv(observation=observation, settle=settle, physics=physics, render_mode="rgb_array", render_size=84)
-        tallies[name] = Tally(env, RandomPolicy(env, seed=0))
+        tallies[name] = Tally(env, RandomPlayer(env, seed=0))
     for seed in range(episodes):
         for tally in tallies.values():
             tally.play(seed)

@@ -22,7 +22,8 @@ import numpy as np
 from actgen.baseline import play_episode
 from actgen.envs.stacking.config import PhysicsConfig, SettleConfig
 from actgen.envs.stacking.env import StackingEnv
-from actgen.envs.stacking.policies import FlatFirstPolicy, RandomPolicy
+from actgen.baseline import RandomPlayer
+from actgen.envs.stacking.policies import FlatFirstPolicy
 from actgen.policy.evaluate import summarise
 
 ADAPTIVE = SettleConfig(mode="adaptive")
@@ -44,7 +45,7 @@ def main() -> None:
     for variant in args.variants:
         physics, settle = VARIANTS[variant]
         env = StackingEnv(observation=args.observation, physics=physics, settle=settle)
-        for name, policy in {"heuristic": FlatFirstPolicy(env), "random": RandomPolicy(env, seed=0)}.items():
+        for name, policy in {"heuristic": FlatFirstPolicy(env), "random": RandomPlayer(env, seed=0)}.items():
             start = time.perf_counter()
             outcomes, steps, physics_steps = [], 0, 0
             for seed in range(args.episodes):

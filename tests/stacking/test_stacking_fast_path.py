@@ -8,7 +8,7 @@ import pytest
 from actgen.baseline import play_episode
 from actgen.envs.stacking.config import SettleConfig
 from actgen.envs.stacking.env import CYLINDER_IDS, StackingEnv
-from actgen.envs.stacking.policies import RandomPolicy
+from actgen.baseline import RandomPlayer
 from actgen.envs.stacking.shapes import NUM_SHAPES
 from actgen.envs.stacking.tower import Tower
 
@@ -44,6 +44,6 @@ def test_whole_episodes_score_the_same_on_both_engines():
     scores = {}
     for engine in ("fast", "plain"):
         env = StackingEnv(observation="state", settle=SettleConfig(engine=engine))
-        scores[engine] = [play_episode(env, RandomPolicy(env, seed=seed), seed) for seed in range(3)]
+        scores[engine] = [play_episode(env, RandomPlayer(env, seed=seed), seed) for seed in range(3)]
     np.testing.assert_allclose(scores["fast"], scores["plain"], rtol=0, atol=HEIGHT_TOLERANCE)
     assert max(score for score, _ in scores["fast"]) > 0.5, "towers were built, not only the cylinders"

@@ -6,7 +6,8 @@ import numpy as np
 
 from actgen.baseline import play_episode
 from actgen.envs.stacking.env import SCENE_SLOTS, StackingEnv
-from actgen.envs.stacking.policies import FLAT_TOPPED_TYPES, FlatFirstPolicy, RandomPolicy
+from actgen.baseline import RandomPlayer
+from actgen.envs.stacking.policies import FLAT_TOPPED_TYPES, FlatFirstPolicy
 
 EPISODES = 10
 MARGIN = 0.5
@@ -16,7 +17,7 @@ MARGIN = 0.5
 def test_the_flat_first_heuristic_beats_a_random_policy_by_a_margin():
     env = StackingEnv(observation="state")
     heuristic = [play_episode(env, FlatFirstPolicy(env), seed)[0] for seed in range(EPISODES)]
-    chance = [play_episode(env, RandomPolicy(env, seed=0), seed)[0] for seed in range(EPISODES)]
+    chance = [play_episode(env, RandomPlayer(env, seed=0), seed)[0] for seed in range(EPISODES)]
     assert np.mean(heuristic) > np.mean(chance) + MARGIN
 
 

@@ -24,11 +24,14 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import cache
+from typing import Any
 
 import numpy as np
 import pymunk
 
-from actgen.envs.action_sets import FixedSet
+from actgen.baseline import Baselines, RandomPlayer
+from actgen.config import RunConfig
+from actgen.envs.action_sets import FixedSet, UniformSets
 from actgen.envs.create.catalog import NO_OP_ID, ToolSpec, tool, tool_catalog
 from actgen.envs.create.env import CreateEnv
 from actgen.envs.create.game import OVERLAP_DISTANCE, CreateGame
@@ -43,6 +46,7 @@ from actgen.envs.create.world import (
     World,
     to_normalized,
 )
+from actgen.errors import UserError
 
 FLIGHT_STEPS = 600
 """Physics steps of flight considered (20 s)."""
@@ -331,3 +335,33 @@ def play(env: CreateEnv, script: Script, seed: int, on_step: Callable[[CreateEnv
             on_step(env)
         if terminated or truncated:
             return info["score"]
+
+
+class ScriptedPlayer:
+    """A level's script as a player of `actgen baseline`, in an env of every tool (`scripted_env`)."""
+
+    def __init__(self, env: CreateEnv, seed: int):
+        level = env.level.name.lower()
+        if level not in SCRIPTS:
+            raise UserError(f"CREATE has no script for the {level} level (scripts: {', '.join(SCRIPTS)})")
+        self.env, self.script = env, SCRIPTS[level]()
+
+    def __call__(self, obs: np.ndarray) -> dict[str, Any]:
+        if self.env.game.steps == 0:
+            self.script.reset()
+        spec, position = self.script.act(self.env.game)
+        return {"index": index_in_all_tools(spec), "position": np.asarray(position, dtype=np.float32)}
+
+
+def _split_env(run: RunConfig, actions: np.ndarray) -> CreateEnv:
+    """The run's level with sets of `actions` of the evaluation's size (the no-op in slot 0)."""
+    return CreateEnv(run.create.level, UniformSets(actions[actions != NO_OP_ID], run.sampling.eval_set_size), observation="state")
+
+
+BASELINES = Baselines(
+    make_env=_split_env,
+    players={"random": RandomPlayer, "scripted": ScriptedPlayer},
+    own_envs={"scripted": lambda run, actions: scripted_env(run.create.level, observation="state")},
+)
+"""`actgen baseline --env create --policy random|scripted`: the scripts place cannons and buckets
+(training tools) whatever the split, so their score is the same on every split."""

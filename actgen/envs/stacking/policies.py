@@ -1,7 +1,7 @@
 """Scripted stacking policies, the yardsticks a learned policy should beat.
 
 `FlatFirstPolicy` knows every shape's true geometry and sees the cylinders (privileged
-information no learned policy gets); `RandomPolicy` chooses uniformly, stop included.
+information no learned policy gets); `actgen.baseline.RandomPlayer` chooses uniformly, stop included.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from functools import cache
 import gymnasium as gym
 import numpy as np
 
-from actgen.baseline import Baselines
+from actgen.baseline import Baselines, RandomPlayer
 from actgen.config import RunConfig
 from actgen.envs.action_sets import UniformSets
 from actgen.envs.stacking.env import SCENE_SLOTS, StackingEnv
@@ -57,23 +57,12 @@ class FlatFirstPolicy:
         return {"index": choice, "x": np.array([middle], dtype=np.float32)}
 
 
-class RandomPolicy:
-    """Uniform over the set and stop, x uniform in [-1, 1]."""
-
-    def __init__(self, env: gym.Env, seed: int):
-        self.space = env.action_space
-        self.space.seed(seed)
-
-    def __call__(self, obs: np.ndarray) -> dict[str, np.ndarray | int]:
-        return self.space.sample()
-
-
 def _split_env(run: RunConfig, actions: np.ndarray) -> StackingEnv:
     return make_env(run.stacking, UniformSets(actions, run.sampling.eval_set_size))
 
 
 BASELINES = Baselines(
     make_env=_split_env,
-    players={"random": lambda env, seed: RandomPolicy(env, seed), "heuristic": lambda env, seed: FlatFirstPolicy(env)},
+    players={"random": RandomPlayer, "heuristic": lambda env, seed: FlatFirstPolicy(env)},
 )
 """`actgen baseline --env stacking --policy random|heuristic`."""
