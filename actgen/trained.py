@@ -44,7 +44,9 @@ class TrainedPolicy:
     def __post_init__(self) -> None:
         self.policy.eval()
         with torch.no_grad():
-            self._table_keys = self.policy.action_keys(torch.from_numpy(policy_embeddings(self.config, self.table)))
+            embeddings = torch.from_numpy(policy_embeddings(self.config, self.table))
+            self.policy.use_action_embeddings(embeddings)
+            self._table_keys = self.policy.action_keys(embeddings)
 
     @property
     def embeddings(self) -> np.ndarray:

@@ -61,3 +61,7 @@ class EnvSpec:
     """Available actions in a training episode."""
     eval_set_size: int
     """Available actions in an evaluation episode."""
+    observed_actions: int = 0
+    """How many of the last entries of a vector observation are the global ids (whole numbers, as
+    floats) of actions the env has applied, -1 where none: a policy reads them as those actions'
+    embeddings, so that the observation says no more about an action than its embedding does."""

@@ -41,7 +41,11 @@ class EnvSuite(ABC):
     def spec(self, run: RunConfig) -> EnvSpec:
         """What the policy sees and emits in this env as `run` configures it."""
         return EnvSpec(self.name, self.metric, self.num_actions, self.observation_space(run), self.head,
-                       run.sampling.set_size, run.sampling.eval_set_size)
+                       run.sampling.set_size, run.sampling.eval_set_size, self.observed_actions(run))
+
+    def observed_actions(self, run: RunConfig) -> int:
+        """How many action ids end each observation (`EnvSpec.observed_actions`)."""
+        return 0
 
     @abstractmethod
     def observation_space(self, run: RunConfig) -> gym.spaces.Box:

@@ -14,6 +14,7 @@ class Agent:
     def __init__(self, policy: Policy, embeddings: np.ndarray, device: torch.device, seed: int, deterministic: bool = False):
         self.policy = policy.to(device).eval()
         self.embeddings = torch.as_tensor(embeddings, device=device)
+        self.policy.use_action_embeddings(self.embeddings)
         self.device = device
         self.rng = np.random.default_rng(seed)
         self.deterministic = deterministic

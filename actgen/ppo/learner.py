@@ -45,6 +45,7 @@ class PPOLearner:
     def __init__(self, policy: Policy, embeddings: torch.Tensor, run: RunConfig, device: torch.device):
         self.policy = policy.to(device)
         self.embeddings = embeddings.to(device)
+        self.policy.use_action_embeddings(self.embeddings)
         self.run = run
         self.config = run.ppo
         self.device = device

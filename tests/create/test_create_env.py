@@ -7,8 +7,8 @@ from gymnasium.utils.env_checker import check_env
 
 import actgen.envs  # noqa: F401  (registers the ids)
 from actgen.envs.action_sets import FixedSet
-from actgen.envs.create.catalog import NO_OP_ID, ground_truth_features, tool
-from actgen.envs.create.env import DEFAULT_SET_SIZE, CreateEnv, no_op_first
+from actgen.envs.create.catalog import NO_OP_ID, TOOL_TYPES, ground_truth_features, tool, tool_type_ids
+from actgen.envs.create.env import DEFAULT_SET_SIZE, NO_TOOL, CreateEnv, no_op_first
 from actgen.envs.create.game import (
     ALIVE_REWARD,
     BLOCKED_PENALTY,
@@ -104,10 +104,27 @@ def test_the_state_vector_describes_movers_goal_and_placed_tools():
     np.testing.assert_allclose(obs[:2], [target.x / 42 - 1, target.y / 42 - 1], atol=1e-6)
     assert obs.shape == env.observation_space.shape
     obs, *_ = env.step({"index": 1, "position": np.array([-0.5, 0.5], dtype=np.float32)})
-    slots = obs[-8 * 35 :].reshape(8, 35)
+    slots, ids = obs[-8 * 4 : -8].reshape(8, 3), obs[-8:]
     assert slots[0, 0] == 1.0 and not slots[1:].any()
     np.testing.assert_allclose(slots[0, 1:3], [-0.5, 0.5])
-    np.testing.assert_array_equal(slots[0, 3:], ground_truth_features()[RAMP])
+    np.testing.assert_array_equal(ids, [RAMP] + [NO_TOOL] * 7)
+
+
+def first_observation_after_placing(tool_id: int) -> np.ndarray:
+    env = CreateEnv("push", observation="state", action_sampler=FixedSet(np.array([NO_OP_ID, tool_id])))
+    env.reset(seed=0)
+    obs, *_ = env.step({"index": 1, "position": np.array([-0.8, 0.9], dtype=np.float32)})
+    return obs
+
+
+def test_a_placed_tool_is_named_by_its_id_never_described_by_its_ground_truth_features():
+    # a ramp and a trampoline, placed where nothing reaches them in one step: tools as different
+    # as can be, whose observations may differ only in the id
+    trampoline = int(np.flatnonzero(tool_type_ids() == TOOL_TYPES.index("Trampoline"))[0])
+    ramp_obs, other_obs = first_observation_after_placing(RAMP), first_observation_after_placing(trampoline)
+    differs = np.flatnonzero(ramp_obs != other_obs)
+    assert list(differs) == [len(ramp_obs) - 8]
+    assert (ramp_obs[differs[0]], other_obs[differs[0]]) == (RAMP, trampoline)
 
 
 def test_a_no_op_step_earns_only_the_alive_reward():

@@ -35,6 +35,12 @@ def test_the_vector_env_steps_placements_and_resets_finished_episodes():
 
 
 def test_image_observations_reach_the_vector_env_as_uint8_stacks():
-    run = load_config("create", "smoke", ["create.level=obstacle", "create.frame_stack=4"])
+    run = load_config("create", "smoke", ["create.level=obstacle", "create.frame_stack=4", "create.observation=image"])
     vector = SUITE.make_vector_env(run, 2, UniformSets(np.arange(100), 5))
     assert vector.reset(seed=1).shape == (2, 4, 84, 84) and vector.observation_space.dtype == np.uint8
+
+
+def test_state_observations_end_with_the_placed_tools_ids_and_images_name_none():
+    state = load_config("create", "smoke", ["create.observation=state", "create.state_tool_slots=5"])
+    assert SUITE.spec(state).observed_actions == 5
+    assert SUITE.spec(load_config("create", "smoke", ["create.observation=image"])).observed_actions == 0

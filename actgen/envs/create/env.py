@@ -7,7 +7,9 @@ draw, as the original overwrote slot 0), so every set has the no-op first and `s
 tools in all.
 
 Observations are either the last `frame_stack` grayscale frames, uint8 [frames, 84, 84] (one
-frame per agent step, zeros before the first), or a float32 state vector (`state_vector`).
+frame per agent step, zeros before the first), or a float32 state vector (`state_vector`) that
+names each placed tool by its id, never by its parameters: the policy describes it by the same
+embedding it chooses tools by (`EnvSpec.observed_actions`).
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import gymnasium as gym
 import numpy as np
 
 from actgen.envs.action_sets import ActionSetSampler, UniformSets
-from actgen.envs.create.catalog import NO_OP_ID, ground_truth_features, tool
+from actgen.envs.create.catalog import NO_OP_ID, tool
 from actgen.envs.create.game import CreateGame
 from actgen.envs.create.levels import Level, load_level, mover_count
 from actgen.envs.create.render import render
@@ -36,8 +38,10 @@ DEFAULT_SET_SIZE = 50
 """Tools per episode, no-op included (the paper's 50)."""
 DEFAULT_FRAME_STACK = 3
 DEFAULT_STATE_TOOL_SLOTS = 8
-PLACEMENT_FEATURES = 3 + ground_truth_features().shape[1]
-"""Per placed-tool slot: 1 if used, x, y, and the tool's ground-truth features."""
+PLACEMENT_FEATURES = 3
+"""Per placed-tool slot: 1 if used, x, y (the tool's id is in the vector's last part)."""
+NO_TOOL = -1.0
+"""The id of an unused placed-tool slot."""
 MOVER_FEATURES = 7
 """Per moving object: x, y, vx, vy, cos and sin of its angle, its spin."""
 SUBGOAL_FEATURES = 3
@@ -172,7 +176,7 @@ def observation_space(level: Level, observation: str, frame_stack: int, state_to
 def state_size(level: Level, tool_slots: int) -> int:
     """The length of `state_vector` in `level`."""
     subgoals = len(level.target_subgoals) + len(level.marker_subgoals)
-    return MOVER_FEATURES * mover_count(level) + SUBGOAL_FEATURES * subgoals + EPISODE_FEATURES + tool_slots * PLACEMENT_FEATURES
+    return MOVER_FEATURES * mover_count(level) + SUBGOAL_FEATURES * subgoals + EPISODE_FEATURES + tool_slots * (PLACEMENT_FEATURES + 1)
 
 
 def state_vector(game: CreateGame, tool_slots: int) -> np.ndarray:
@@ -182,8 +186,10 @@ def state_vector(game: CreateGame, tool_slots: int) -> np.ndarray:
       cos and sin of its angle, its spin (rad/s);
     - the goal's x, y; per sub-goal (the target's, then the marker's): x, y, 1 while unreached;
     - target hit, goal hit (0 or 1), and the fraction of the episode's steps used;
-    - `tool_slots` slots of PLACEMENT_FEATURES for the last tools placed, oldest first: 1, x, y and
-      the tool's ground-truth features; unused slots are zeros.
+    - `tool_slots` slots of PLACEMENT_FEATURES for the last tools placed, oldest first: 1, x, y;
+      unused slots are zeros;
+    - last, the ids of those tools (whole numbers as floats), in the same order, NO_TOOL for an
+      unused slot. What a tool does is not here: a policy reads it from the tool's embedding.
 
     Positions are in [-1, 1] units, velocities in those units per second.
     """
@@ -197,9 +203,9 @@ def state_vector(game: CreateGame, tool_slots: int) -> np.ndarray:
         parts += [*to_normalized(subgoal.position), float(subgoal not in game.reached)]
     parts += [float(game.target_hit), float(game.goal_hit), game.steps / game.level.max_steps]
     slots = np.zeros((tool_slots, PLACEMENT_FEATURES), dtype=np.float32)
-    for slot, placement in zip(slots, game.placements[-tool_slots:] if tool_slots else []):
-        slot[0] = 1.0
-        slot[1:3] = placement.position
-        slot[3:] = ground_truth_features()[placement.tool.id]
-    return np.concatenate([np.asarray(parts, dtype=np.float32), slots.ravel()])
+    ids = np.full(tool_slots, NO_TOOL, dtype=np.float32)
+    for i, placement in enumerate(game.placements[-tool_slots:] if tool_slots else []):
+        slots[i] = (1.0, *placement.position)
+        ids[i] = placement.tool.id
+    return np.concatenate([np.asarray(parts, dtype=np.float32), slots.ravel(), ids])
 

@@ -37,6 +37,9 @@ class CreateSuite(EnvSuite):
         config = run.create
         return observation_space(load_level(config.level), config.observation, config.frame_stack, config.state_tool_slots)
 
+    def observed_actions(self, run: RunConfig) -> int:
+        return run.create.state_tool_slots if run.create.observation == "state" else 0
+
     def has_learned_embedder(self, run: RunConfig) -> bool:
         return run.create.embedding_input == "state"
 
