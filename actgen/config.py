@@ -87,6 +87,13 @@ class PolicyConfig(Section):
     standardize_embeddings: bool = True
     """Give the policy embeddings shifted and scaled to zero mean and unit variance per dimension,
     with statistics of the training actions only (the paper's code feeds them raw)."""
+    image_trunk: Literal["shared", "separate"] = "shared"
+    """For image observations: one convolutional encoder for the actor and the critic (the
+    reference's CNNBase), or one each."""
+    params_given_choice: bool = False
+    """Draw the continuous parameters after the choice, from the state and the chosen action's
+    embedding (beyond the paper, whose placement sees the state only; utility policy, in envs
+    whose `ActionHead.params_may_depend_on_choice`)."""
     observation_encoding: Literal["raw", "onehot"] = "raw"
     """How a vector observation enters the state encoder: as it is, or, for observations of small
     integer codes (the grid world's object types), each element as a one-hot over the codes 0 to

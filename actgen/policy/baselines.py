@@ -67,9 +67,9 @@ class PointPolicy(StateActorCritic):
     POINT_OUTPUTS = 1
 
     def __init__(self, observation_space: gym.spaces.Box, embedding_dim: int, config: PolicyConfig,
-                 head: ActionHead = ActionHead(), normalize_observations: bool = True, seed: int = 0):
+                 head: ActionHead = ActionHead(), normalize_observations: bool = True, seed: int = 0, observed_actions: int = 0):
         g = torch.Generator().manual_seed(seed)
-        super().__init__(observation_space, config, head, normalize_observations, g)
+        super().__init__(observation_space, config, head, normalize_observations, g, embedding_dim, observed_actions)
         self.embedding_dim = embedding_dim
         self.point_head = orthogonal(nn.Linear(config.hidden_dim, self.POINT_OUTPUTS * embedding_dim), UTILITY_INIT_GAIN, g)
         self._add_param_and_stop_heads(config.hidden_dim, g)
@@ -88,7 +88,7 @@ class DistancePolicy(PointPolicy):
         logits = -squared_distances(self.point_head(state), keys[action_sets])
         if self.head.stop_choice:
             logits = torch.cat([logits, self.stop_head(state)], dim=1)
-        return PolicyOutput(logits, self.critic_value(x), self.param_distribution(state))
+        return PolicyOutput(logits, self.critic_value(x, state), self.param_distribution(state))
 
 
 @dataclass
@@ -123,7 +123,7 @@ class NearestNeighbourPolicy(PointPolicy):
         point = Normal(mean, nn.functional.softplus(spread) + STD_FLOOR, validate_args=False)
         stop_logit = self.stop_head(state).squeeze(-1) - math.log(action_sets.shape[1]) if self.head.stop_choice else None
         box = POINT_BOX * keys.abs().max()
-        return PointOutput(point, box, keys[action_sets], self.critic_value(x), self.param_distribution(state), stop_logit)
+        return PointOutput(point, box, keys[action_sets], self.critic_value(x, state), self.param_distribution(state), stop_logit)
 
 
 Policy = UtilityPolicy | NearestNeighbourPolicy | DistancePolicy

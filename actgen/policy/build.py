@@ -34,4 +34,7 @@ def make_policy(run: RunConfig, spec: EnvSpec, embedding_dim: int) -> Policy:
     if run.policy.observation_encoding == "onehot" and not takes_onehot(space):
         raise UserError(f"policy.observation_encoding=onehot needs observations of integer codes; {spec.name} observes {space}")
     policy = POLICIES[run.policy.kind]
-    return policy(space, embedding_dim, run.policy, spec.head, normalize_observations=run.ppo.normalize_observations, seed=run.seed)
+    if run.policy.params_given_choice and (run.policy.kind != "utility" or not spec.head.params_may_depend_on_choice):
+        raise UserError(f"policy.params_given_choice needs policy.kind=utility and an env whose parameters apply to the chosen action; {spec.name} with {run.policy.kind}")
+    return policy(space, embedding_dim, run.policy, spec.head, normalize_observations=run.ppo.normalize_observations, seed=run.seed,
+                  observed_actions=spec.observed_actions)

@@ -6,13 +6,22 @@ h is a state encoder, P a linear projection of the action embedding c, and [W_s,
 layer of the utility network applied to the concatenation [h(s); P c]. Split into its state and
 action parts, the action part W_a P c is computed once per action (`action_keys`), not once per
 (state, action) pair. The critic sees only the state. Parameterised actions add a Beta head over
-continuous parameters in [-1, 1], conditioned on the state; envs with a stop choice add one
-logit, computed from the state, after the set's.
+continuous parameters in [-1, 1], conditioned on the state (the paper's), or on the state and
+the chosen action (`policy.params_given_choice`); envs with a stop choice add one logit, computed
+from the state, after the set's.
+
+Image observations go through one encoder that the actor and the critic share (the reference's
+CNNBase), unless `policy.image_trunk` is "separate". Where the env ends its vector observations
+with the ids of the actions it applied (`EnvSpec.observed_actions`), `prepare` replaces each id
+by that action's embedding (the one the policy chooses by, `use_action_embeddings`; zeros where a
+slot holds none), after normalising the rest: the policy knows an applied action as it knows an
+available one, however the env defines it.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -90,6 +99,13 @@ class PolicyOutput:
     """[B] the critic's estimate."""
     params: Beta | None
     """The distribution of the continuous parameters, mapped from [0, 1] to [-1, 1]."""
+    params_given_choice: Callable[[torch.Tensor], Beta] | None = None
+    """Where the parameters depend on the choice: their distribution given choices [B] (and then
+    `params` is None)."""
+
+    def param_distribution(self, choice: torch.Tensor) -> Beta | None:
+        """The distribution of the continuous parameters of choices `choice` [B] (None: none)."""
+        return self.params_given_choice(choice) if self.params_given_choice is not None else self.params
 
 
 class StateActorCritic(nn.Module):
@@ -97,26 +113,38 @@ class StateActorCritic(nn.Module):
     the critic, and (after the subclass's own head, through `_add_param_and_stop_heads`) the
     heads of the continuous parameters and of the stop choice."""
 
-    def __init__(self, observation_space: gym.spaces.Box, config: PolicyConfig, head: ActionHead, normalize_observations: bool, generator: torch.Generator):
+    def __init__(self, observation_space: gym.spaces.Box, config: PolicyConfig, head: ActionHead, normalize_observations: bool,
+                 generator: torch.Generator, embedding_dim: int = 0, observed_actions: int = 0):
         super().__init__()
         hidden = config.hidden_dim
         self.image = is_image(observation_space)
+        self.observed_actions = observed_actions
+        if observed_actions and (self.image or config.observation_encoding == "onehot"):
+            raise ValueError("observed action ids end raw vector observations, not images or one-hot codes")
         if head.param_dim and (head.param_low, head.param_high) != (-1.0, 1.0):
             raise ValueError(f"the Beta head draws parameters in [-1, 1], not [{head.param_low}, {head.param_high}]")
         self.head = head
         self.normalize_observations = normalize_observations and not self.image
         if config.observation_encoding == "onehot" and not takes_onehot(observation_space):
             raise ValueError(f"a one-hot observation encoding needs vectors of non-negative integer codes, not {observation_space}")
+        self.shared_trunk = self.image and config.image_trunk == "shared"
         if self.image:
             self.actor_body = ImageEncoder(*observation_space.shape, hidden, generator)
-            self.critic_body = ImageEncoder(*observation_space.shape, hidden, generator)
+            self.critic_body = None if self.shared_trunk else ImageEncoder(*observation_space.shape, hidden, generator)
         else:
             self.onehot_codes = int(observation_space.high.max()) + 1 if config.observation_encoding == "onehot" else 0
-            features = int(np.prod(observation_space.shape)) * max(1, self.onehot_codes)
+            features = (int(np.prod(observation_space.shape)) - observed_actions) * max(1, self.onehot_codes)
             self.obs_norm = RunningNorm((features,))
-            self.actor_body = VectorEncoder(features, hidden, generator)
-            self.critic_body = VectorEncoder(features, hidden, generator)
+            inputs = features + observed_actions * embedding_dim
+            self.actor_body = VectorEncoder(inputs, hidden, generator)
+            self.critic_body = VectorEncoder(inputs, hidden, generator)
         self.critic_head = orthogonal(nn.Linear(hidden, 1), 1.0, generator)
+        self.register_buffer("action_embeddings", torch.zeros(0, embedding_dim), persistent=False)
+
+    def use_action_embeddings(self, embeddings: torch.Tensor) -> None:
+        """The embeddings [A, d] (row = global id) that describe the actions an observation names:
+        the ones the policy chooses by. Not weights: they stay out of the state dict."""
+        self.action_embeddings = embeddings.to(self.critic_head.weight.device, torch.float32)
 
     def _add_param_and_stop_heads(self, hidden: int, generator: torch.Generator) -> None:
         if self.head.param_dim:
@@ -137,20 +165,37 @@ class StateActorCritic(nn.Module):
         return Beta(alpha, beta, validate_args=False)
 
     def features(self, obs: torch.Tensor) -> torch.Tensor:
-        """Vector observations [B, ...] flattened and encoded, before normalisation: [B, F]."""
-        flat = obs.reshape(obs.shape[0], -1)
+        """Vector observations [B, ...] flattened and encoded, before normalisation and without
+        the observed action ids: [B, F]."""
+        flat = obs.reshape(obs.shape[0], -1)[:, : -self.observed_actions or None]
         return nn.functional.one_hot(flat.long(), self.onehot_codes).flatten(1) if self.onehot_codes else flat
 
     def prepare(self, obs: torch.Tensor) -> torch.Tensor:
-        """Observations as the encoders take them (encoded and normalised vectors, raw images)."""
+        """Observations as the encoders take them (encoded and normalised vectors, the observed
+        actions' embeddings after them; raw images)."""
         if self.image:
             return obs
         features = self.features(obs)
-        return self.obs_norm(features) if self.normalize_observations else features.float()
+        x = self.obs_norm(features) if self.normalize_observations else features.float()
+        return torch.cat([x, self.observed_action_vectors(obs)], dim=1) if self.observed_actions else x
 
-    def critic_value(self, x: torch.Tensor) -> torch.Tensor:
-        """The critic's estimate [B] of prepared observations `x` (`prepare`)."""
-        return self.critic_head(self.critic_body(x)).squeeze(-1)
+    def observed_action_vectors(self, obs: torch.Tensor) -> torch.Tensor:
+        """The embeddings of the actions named by the last `observed_actions` entries of `obs`,
+        zeros where an entry is -1: [B, observed_actions * d]."""
+        if not len(self.action_embeddings):
+            raise RuntimeError("observations name actions: give the policy their embeddings first (use_action_embeddings)")
+        ids = obs.reshape(obs.shape[0], -1)[:, -self.observed_actions :].long()
+        present = (ids >= 0).unsqueeze(-1)
+        return (self.action_embeddings[ids.clamp(min=0)] * present).flatten(1)
+
+    def critic_value(self, x: torch.Tensor, actor_state: torch.Tensor | None = None) -> torch.Tensor:
+        """The critic's estimate [B] of prepared observations `x` (`prepare`); with a shared
+        trunk, from the actor's encoding `actor_state` of them where given."""
+        if self.shared_trunk:
+            features = self.actor_body(x) if actor_state is None else actor_state
+        else:
+            features = self.critic_body(x)
+        return self.critic_head(features).squeeze(-1)
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
         return self.critic_value(self.prepare(obs))
@@ -170,31 +215,49 @@ class UtilityPolicy(StateActorCritic):
     built in different threads of one process start identical."""
 
     def __init__(self, observation_space: gym.spaces.Box, embedding_dim: int, config: PolicyConfig,
-                 head: ActionHead = ActionHead(), normalize_observations: bool = True, seed: int = 0):
+                 head: ActionHead = ActionHead(), normalize_observations: bool = True, seed: int = 0, observed_actions: int = 0):
         g = torch.Generator().manual_seed(seed)
-        super().__init__(observation_space, config, head, normalize_observations, g)
+        super().__init__(observation_space, config, head, normalize_observations, g, embedding_dim, observed_actions)
         hidden = config.hidden_dim
         self.action_projection = orthogonal(nn.Linear(embedding_dim, config.action_proj_dim), UTILITY_INIT_GAIN, g)
         self.utility_state = orthogonal(nn.Linear(hidden, hidden), UTILITY_INIT_GAIN, g)
         self.utility_action = orthogonal(nn.Linear(config.action_proj_dim, hidden, bias=False), UTILITY_INIT_GAIN, g)
         self.utility_out = orthogonal(nn.Linear(hidden, 1), UTILITY_INIT_GAIN, g)
-        self._add_param_and_stop_heads(hidden, g)
+        self.params_given_choice = config.params_given_choice
+        if self.params_given_choice:
+            if not head.params_may_depend_on_choice or head.stop_choice:
+                raise ValueError(f"this env's parameters may not depend on the choice ({head})")
+            self._add_param_and_stop_heads(2 * hidden, g)
+            self.param_tool = nn.Sequential(orthogonal(nn.Linear(embedding_dim, hidden), math.sqrt(2), g), nn.Tanh())
+        else:
+            self._add_param_and_stop_heads(hidden, g)
 
     def action_keys(self, embeddings: torch.Tensor) -> torch.Tensor:
-        """The action part of the utility's first layer for every action: [A, hidden]."""
-        return self.utility_action(self.action_projection(embeddings))
+        """The action part of the utility's first layer for every action: [A, hidden]; with
+        `params_given_choice`, each action's features for the parameters' head after it: [A, 2 * hidden]."""
+        keys = self.utility_action(self.action_projection(embeddings))
+        return torch.cat([keys, self.param_tool(embeddings)], dim=1) if self.params_given_choice else keys
 
     def forward_prepared(self, x: torch.Tensor, action_sets: torch.Tensor, keys: torch.Tensor) -> PolicyOutput:
         """Utilities of `action_sets` [B, K] (global ids indexing `keys`) in prepared states `x`."""
         state = self.actor_body(x)
-        return self.outputs(x, state, self.utility_out(utility_hidden(self.utility_state(state), keys, action_sets)).squeeze(-1))
+        if not self.params_given_choice:
+            return self.outputs(x, state, self.utility_out(utility_hidden(self.utility_state(state), keys, action_sets)).squeeze(-1))
+        utility_keys, tool_features = keys.chunk(2, dim=1)
+        utilities = self.utility_out(utility_hidden(self.utility_state(state), utility_keys, action_sets)).squeeze(-1)
+
+        def params_given(choice: torch.Tensor) -> Beta:
+            chosen = action_sets.gather(1, choice.view(-1, 1)).squeeze(1)
+            return self.param_distribution(torch.cat([state, tool_features[chosen]], dim=1))
+
+        return PolicyOutput(utilities, self.critic_value(x, state), None, params_given)
 
     def outputs(self, x: torch.Tensor, state: torch.Tensor, utilities: torch.Tensor) -> PolicyOutput:
         """The outputs for prepared observations `x` [B, ...], their encoding `state` [B, hidden]
         and the set's utilities [B, K]: the stop logit appended, the critic's value, the parameters'
         distribution."""
         logits = torch.cat([utilities, self.stop_head(state)], dim=1) if self.head.stop_choice else utilities
-        return PolicyOutput(logits, self.critic_value(x), self.param_distribution(state))
+        return PolicyOutput(logits, self.critic_value(x, state), self.param_distribution(state))
 
 
 def utility_hidden(state_part: torch.Tensor, keys: torch.Tensor, action_sets: torch.Tensor) -> torch.Tensor:
@@ -211,13 +274,19 @@ def utility_hidden(state_part: torch.Tensor, keys: torch.Tensor, action_sets: to
 
 
 def log_prob_and_entropy(output: PolicyOutput, choice: torch.Tensor, params: torch.Tensor, continuous_entropy_coef: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """The log-probability of (choice, params) and the entropy (discrete + coef * continuous)."""
+    """The log-probability of (choice, params) and the entropy (discrete + coef * continuous).
+
+    Where the parameters depend on the choice, their entropy is that of their distribution given
+    the choice taken: over a batch drawn from the policy, an estimate of E_c H(params | c), so
+    that the sum estimates the joint entropy H(choice, params) (with the coefficient on its
+    continuous part)."""
     categorical = Categorical(logits=output.logits, validate_args=False)
     log_prob = categorical.log_prob(choice)
     entropy = categorical.entropy()
-    if output.params is not None:
-        log_prob = log_prob + params_log_prob(output.params, params)
-        entropy = entropy + continuous_entropy_coef * output.params.entropy().sum(-1)
+    distribution = output.param_distribution(choice)
+    if distribution is not None:
+        log_prob = log_prob + params_log_prob(distribution, params)
+        entropy = entropy + continuous_entropy_coef * distribution.entropy().sum(-1)
     return log_prob, entropy
 
 
@@ -229,7 +298,8 @@ def params_log_prob(distribution: Beta, params: torch.Tensor) -> torch.Tensor:
 
 @torch.no_grad()
 def sample_actions(output: PolicyOutput, rng: np.random.Generator, deterministic: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(choice [B], params [B, P] in [-1, 1], log-probability [B]) drawn with `rng`.
+    """(choice [B], params [B, P] in [-1, 1], log-probability [B]) drawn with `rng`: the choice
+    first, then the parameters (given it, where they depend on it).
 
     Sampling uses the caller's numpy generator, not torch's global one, so that actors running
     as threads of one process draw exactly what they would draw as processes.
@@ -243,10 +313,11 @@ def sample_actions(output: PolicyOutput, rng: np.random.Generator, deterministic
         choice = np.minimum((cumulative < draws).sum(axis=1), probabilities.shape[1] - 1)
     choice_t = torch.as_tensor(choice, device=output.logits.device)
     log_prob = Categorical(logits=output.logits, validate_args=False).log_prob(choice_t)
-    if output.params is None:
+    distribution = output.param_distribution(choice_t)
+    if distribution is None:
         return choice.astype(np.int64), np.zeros((len(choice), 0), dtype=np.float32), log_prob.cpu().numpy().astype(np.float32)
-    params = sample_params(output.params, rng, deterministic)
-    log_prob = log_prob + params_log_prob(output.params, torch.as_tensor(params, device=output.logits.device))
+    params = sample_params(distribution, rng, deterministic)
+    log_prob = log_prob + params_log_prob(distribution, torch.as_tensor(params, device=output.logits.device))
     return choice.astype(np.int64), params, log_prob.cpu().numpy().astype(np.float32)
 
 
