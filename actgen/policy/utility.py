@@ -167,7 +167,8 @@ class StateActorCritic(nn.Module):
     def features(self, obs: torch.Tensor) -> torch.Tensor:
         """Vector observations [B, ...] flattened and encoded, before normalisation and without
         the observed action ids: [B, F]."""
-        flat = obs.reshape(obs.shape[0], -1)[:, : -self.observed_actions or None]
+        flat = obs.reshape(obs.shape[0], -1)
+        flat = flat[:, : flat.shape[1] - self.observed_actions]
         return nn.functional.one_hot(flat.long(), self.onehot_codes).flatten(1) if self.onehot_codes else flat
 
     def prepare(self, obs: torch.Tensor) -> torch.Tensor:
