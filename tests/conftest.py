@@ -17,3 +17,15 @@ def all_layouts() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     combos = list(itertools.product((True, False), RIVER_INDICES, range(1, SIZE - 1)))
     vertical, river, opening = (np.array(column) for column in zip(*combos))
     return vertical, river, opening
+
+
+@pytest.fixture
+def one_torch_thread():
+    """Torch on one thread for the test: float sums split over threads vary from call to call, and
+    on a shared machine a second thread mostly waits for the first."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)

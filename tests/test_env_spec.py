@@ -62,7 +62,10 @@ def test_the_create_state_size_is_the_length_of_the_state_vector_in_every_level(
 
 @pytest.mark.parametrize(("env", "overrides", "missing"), [
     ("recommender", ["embedding.method=hvae"], "recommender has no learned action embedder"),
-    ("create", ["embedding.method=hvae", "create.embedding_input=video"], "learned embedder of CREATE videos"),
+    ("create", ["create.embedding_input=video", "create.dataset.video_resolution=3"], "too small for the video embedder"),
+    ("create", ["create.embedding_input=video", "embedding.samples_per_action=3"], "exceeds the 2 samples per action"),
+    ("stacking", ["embedding.samples_per_action=5"], "exceeds the 4 samples per action"),
+    ("stacking", ["embedding.batch_actions=500"], "exceeds the 405 training actions"),
 ])
 def test_a_run_an_env_cannot_do_is_refused_in_one_line_before_any_work(env, overrides, missing, tmp_path):
     run = load_config(env, "smoke", overrides)
@@ -71,17 +74,7 @@ def test_a_run_an_env_cannot_do_is_refused_in_one_line_before_any_work(env, over
     assert "\n" not in str(caught.value)
 
 
-REFUSED_PRESETS = {"stacking"}
-"""Envs whose presets ask for a learned embedder that does not exist yet (stacking's pictures)."""
-
-
 @pytest.mark.parametrize("env", ENVS)
 @pytest.mark.parametrize("preset", ["smoke", "local", "paper"])
-def test_a_preset_runs_or_is_refused_at_once_with_what_to_change(env, preset):
-    run = load_config(env, preset)
-    if env not in REFUSED_PRESETS:
-        get_suite(env).check(run)
-        return
-    with pytest.raises(UserError, match="use --set embedding.method=ground_truth"):
-        get_suite(env).check(run)
-    get_suite(env).check(load_config(env, preset, ["embedding.method=ground_truth"]))
+def test_every_preset_passes_its_envs_check(env, preset):
+    get_suite(env).check(load_config(env, preset))

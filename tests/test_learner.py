@@ -25,12 +25,8 @@ def run():
 
 
 @pytest.fixture(autouse=True)
-def one_thread():
-    """Updates are compared bit for bit: float sums split over threads vary from call to call."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+def one_thread(one_torch_thread):
+    """Updates are compared bit for bit."""
 
 
 @pytest.fixture(scope="module")

@@ -4,7 +4,8 @@ For one action with dataset D = {x_1 .. x_S}:
   q(c | D)       the statistic network: per-sample features, mean-pooled over D, to a Gaussian;
   q(z | x, c)    the instance posterior of each sample, given the action latent;
   p(z | c)       the instance prior, given the action latent;
-  p(x | z, c)    an autoregressive LSTM decoder that starts from the sample's real first state.
+  p(x | z, c)    an autoregressive LSTM decoder that starts from the sample's real first state
+                 (for one-step samples, pictures, an MLP from z and c: `SampleDecoder`).
 The ELBO per action is  E_q(c|D)[ sum_x E_q(z|x,c) log p(x|z,c) - KL(q(z|x,c) || p(z|c)) ]
 - KL(q(c|D) || N(0, I)). An action's embedding is the mean of q(c | D) over its whole dataset.
 """
@@ -56,17 +57,36 @@ class TrajectoryDecoder(nn.Module):
         self.out_mlp = ResidualMLP(hidden, 2)
         self.out = nn.Linear(hidden, codec.features)
 
-    def forward(self, condition: torch.Tensor, first_step: torch.Tensor, steps: int) -> torch.Tensor:
-        """Predictions [N, steps, features] from conditions [N, C] and first steps [N, features]."""
+    def forward(self, condition: torch.Tensor, inputs: torch.Tensor) -> torch.Tensor:
+        """Predictions [N, T-1, features] of steps 1.. from conditions [N, C] and inputs [N, T, features]."""
         context = torch.relu(self.condition(condition))
-        step, memory, predictions = first_step, None, []
-        for _ in range(steps):
+        step, memory, predictions = inputs[:, 0], None, []
+        for _ in range(inputs.shape[1] - 1):
             features = self.step_mlp(torch.relu(self.step_in(step)))
             memory = self.cell(context * features, memory)
             prediction = self.out(self.out_mlp(memory[0]))
             predictions.append(prediction)
             step = self.feedback(prediction)
         return torch.stack(predictions, dim=1)
+
+
+class SampleDecoder(nn.Module):
+    """p(x | condition) of one-step samples: the step's features from the condition alone, by an
+    MLP (reference: `ObservationMLPDecoder`)."""
+
+    def __init__(self, codec: SampleCodec, condition_dim: int, hidden: int):
+        super().__init__()
+        self.body = nn.Sequential(relu_linear(condition_dim, hidden), nn.ReLU(), ResidualMLP(hidden, 2), nn.Linear(hidden, codec.features))
+
+    def forward(self, condition: torch.Tensor, inputs: torch.Tensor) -> torch.Tensor:
+        """Predictions [N, 1, features] from conditions [N, C] (the inputs [N, 1, features] are not read)."""
+        return self.body(condition).unsqueeze(1)
+
+
+def make_decoder(codec: SampleCodec, condition_dim: int, hidden: int) -> TrajectoryDecoder | SampleDecoder:
+    """The decoder that fits `codec`'s samples: autoregressive over steps, or one step from the condition."""
+    decoder = TrajectoryDecoder if codec.autoregressive else SampleDecoder
+    return decoder(codec, condition_dim, hidden)
 
 
 class StatisticNetwork(nn.Module):
@@ -107,10 +127,10 @@ class HierarchicalVAE(nn.Module):
         self.statistic = StatisticNetwork(encoder_dim, statistic_dim, action_dim)
         self.posterior = InstanceNetwork(encoder_dim + action_dim, hidden_dim, instance_dim)
         self.prior = InstanceNetwork(action_dim, hidden_dim, instance_dim)
-        self.decoder = TrajectoryDecoder(codec, instance_dim + action_dim, hidden_dim)
+        self.decoder = make_decoder(codec, instance_dim + action_dim, hidden_dim)
 
     def elbo_terms(self, raw: torch.Tensor, dataset_size: int | None = None) -> ElboTerms:
-        """The ELBO of a batch of action datasets, raw [B actions, S samples, T steps, ...], per sample.
+        """The ELBO of a batch of action datasets, raw [B actions, S samples, *sample shape], per sample.
 
         When the S samples are drawn from a dataset of `dataset_size` samples per action, the
         reconstruction and instance terms of the S samples estimate those of the whole dataset,
@@ -118,7 +138,7 @@ class HierarchicalVAE(nn.Module):
         it by 1 / S instead would make the action latent S / dataset_size times dearer than the
         paper's Eq. 1, and small subsamples then leave it unused.)
         """
-        actions, samples, steps = raw.shape[:3]
+        actions, samples = raw.shape[:2]
         x = self.codec.inputs(raw)
         h = self.encoder(x.flatten(0, 1)).unflatten(0, (actions, samples))
         c_mean, c_logvar = self.statistic(h)
@@ -127,7 +147,7 @@ class HierarchicalVAE(nn.Module):
         z = reparameterise(z_mean, z_logvar)
         prior_mean, prior_logvar = self.prior(c)
         condition = torch.cat([z, c], dim=-1).flatten(0, 1)
-        prediction = self.decoder(condition, x[:, :, 0].flatten(0, 1), steps - 1).unflatten(0, (actions, samples))
+        prediction = self.decoder(condition, x.flatten(0, 1)).unflatten(0, (actions, samples))
         count = actions * samples
         return ElboTerms(
             reconstruction=self.codec.log_likelihood(prediction, raw).sum() / count,
@@ -137,7 +157,7 @@ class HierarchicalVAE(nn.Module):
 
     @torch.no_grad()
     def embed(self, raw: torch.Tensor, batch_samples: int = 4096) -> torch.Tensor:
-        """The posterior mean of c for one action's whole dataset, raw [S, T, ...]: [action_dim]."""
+        """The posterior mean of c for one action's whole dataset, raw [S, *sample shape]: [action_dim]."""
         pooled = torch.zeros(self.statistic.post_pool[-1].in_features, device=raw.device)
         for start in range(0, len(raw), batch_samples):
             h = self.encoder(self.codec.inputs(raw[start : start + batch_samples]))

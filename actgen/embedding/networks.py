@@ -71,3 +71,77 @@ def gaussian_kl(mean_q: torch.Tensor, logvar_q: torch.Tensor, mean_p: torch.Tens
     mean_term = (mean_q - mean_p) ** 2 * torch.exp(-logvar_p)
     return 0.5 * (variance_ratio + mean_term - 1.0 - (logvar_q - logvar_p)).sum(dim=-1)
 
+
+
+FRAME_CHANNELS = (8, 16, 16, 32, 32, 32)
+"""Channels after each halving of a frame (reference §1.2: 8, 16, 16, 32 at 48 x 48 and
+8, 16, 16, 32, 32 at 84 x 84); frames needing more halvings keep the last width."""
+SMALLEST_MAP = 3
+"""A frame is halved until its feature map is at most this many pixels wide (48 and 84 -> 3)."""
+
+
+def halvings(size: int) -> list[int]:
+    """The widths of a square frame's feature maps, from `size` down to at most SMALLEST_MAP."""
+    sizes = [size]
+    while sizes[-1] > SMALLEST_MAP:
+        sizes.append(-(-sizes[-1] // 2))
+    return sizes
+
+
+def _frame_channels(stage: int) -> int:
+    return FRAME_CHANNELS[min(stage, len(FRAME_CHANNELS) - 1)]
+
+
+def _conv_bn_relu(conv: nn.Module, channels: int) -> list[nn.Module]:
+    return [conv, nn.BatchNorm2d(channels), nn.ReLU()]
+
+
+class FrameEncoder(nn.Module):
+    """A small CNN from frames [N, C, size, size] to flat features [N, features] (reference
+    §1.2): per halving a 3x3 stride-2 conv, then a 3x3 conv (but after the last halving), each
+    with batch norm and ReLU."""
+
+    def __init__(self, channels: int, size: int):
+        super().__init__()
+        sizes = halvings(size)
+        if len(sizes) < 2:
+            raise ValueError(f"frames of {size} pixels are too small for the frame encoder")
+        layers: list[nn.Module] = []
+        previous = channels
+        for stage in range(len(sizes) - 1):
+            width = _frame_channels(stage)
+            layers += _conv_bn_relu(nn.Conv2d(previous, width, 3, stride=2, padding=1), width)
+            if stage < len(sizes) - 2:
+                layers += _conv_bn_relu(nn.Conv2d(width, width, 3, padding=1), width)
+            previous = width
+        self.layers = nn.Sequential(*layers)
+        self.map_shape = (previous, sizes[-1], sizes[-1])
+        self.features = previous * sizes[-1] ** 2
+
+    def forward(self, frames: torch.Tensor) -> torch.Tensor:
+        return self.layers(frames).flatten(1)
+
+
+class FrameDecoder(nn.Module):
+    """The mirror of a `FrameEncoder`: flat features [N, features] to per-pixel logits [N,
+    channels, size, size]. Per halving, from the smallest map up: a 3x3 conv, then a 3x3 stride-2
+    transposed conv to the larger width, each with batch norm and ReLU, except that the last
+    transposed conv gives the logits (on CPU the layers at the full width cost the most; this
+    keeps one there)."""
+
+    def __init__(self, channels: int, size: int):
+        super().__init__()
+        sizes = halvings(size)
+        layers: list[nn.Module] = []
+        for stage in reversed(range(len(sizes) - 1)):
+            width = _frame_channels(stage)
+            small, large = sizes[stage + 1], sizes[stage]
+            layers += _conv_bn_relu(nn.Conv2d(width, width, 3, padding=1), width)
+            wider = _frame_channels(stage - 1) if stage else channels
+            upsample = nn.ConvTranspose2d(width, wider, 3, stride=2, padding=1, output_padding=large - (2 * small - 1))
+            layers += _conv_bn_relu(upsample, wider) if stage else [upsample]
+        self.layers = nn.Sequential(*layers)
+        self.map_shape = (_frame_channels(len(sizes) - 2), sizes[-1], sizes[-1])
+
+    def forward(self, features: torch.Tensor) -> torch.Tensor:
+        return self.layers(features.view(-1, *self.map_shape))

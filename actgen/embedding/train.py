@@ -31,6 +31,16 @@ class TrainingReport:
     kl_instance: float
 
 
+def check_batches_fit(config: EmbeddingConfig, train_actions: int, samples_per_action: int) -> None:
+    """Refuse, in one line, batches larger than the training actions or their datasets."""
+    if config.samples_per_action > samples_per_action:
+        raise UserError(
+            f"embedding.samples_per_action = {config.samples_per_action} exceeds the {samples_per_action} samples per action in the dataset"
+        )
+    if config.batch_actions > train_actions:
+        raise UserError(f"embedding.batch_actions = {config.batch_actions} exceeds the {train_actions} training actions")
+
+
 def reconstruction_weight(epoch: int) -> float:
     """w = 1 + 0.5^epoch: reconstruction up-weighted and KL down-weighted in the first epochs."""
     return 1.0 + 0.5**epoch
@@ -47,12 +57,7 @@ class EmbedderTrainer:
 
     def __init__(self, model: nn.Module, data: torch.Tensor, config: EmbeddingConfig, hierarchical: bool, seed: int,
                  checkpoint: Path, fingerprint: str):
-        if config.samples_per_action > data.shape[1]:
-            raise UserError(
-                f"embedding.samples_per_action = {config.samples_per_action} exceeds the {data.shape[1]} samples per action in the dataset"
-            )
-        if config.batch_actions > data.shape[0]:
-            raise UserError(f"embedding.batch_actions = {config.batch_actions} exceeds the {data.shape[0]} training actions")
+        check_batches_fit(config, train_actions=data.shape[0], samples_per_action=data.shape[1])
         self.model = model
         self.data = data
         self.config = config

@@ -11,7 +11,7 @@ import torch
 from torch import nn
 
 from actgen.embedding.codecs import SampleCodec
-from actgen.embedding.hvae import ElboTerms, TrajectoryDecoder
+from actgen.embedding.hvae import ElboTerms, make_decoder
 from actgen.embedding.networks import TrajectoryEncoder, gaussian_kl, reparameterise
 
 
@@ -21,15 +21,15 @@ class TrajectoryVAE(nn.Module):
         self.codec = codec
         self.encoder = TrajectoryEncoder(codec.features, encoder_dim)
         self.posterior = nn.Linear(encoder_dim, 2 * latent_dim)
-        self.decoder = TrajectoryDecoder(codec, latent_dim, hidden_dim)
+        self.decoder = make_decoder(codec, latent_dim, hidden_dim)
 
     def elbo_terms(self, raw: torch.Tensor, dataset_size: int | None = None) -> ElboTerms:
-        """The ELBO of a batch of trajectories, raw [N, T, ...] (any mix of actions); every
+        """The ELBO of a batch of samples, raw [N, *sample shape] (any mix of actions); every
         trajectory is its own datum, so `dataset_size` (of the hierarchical model's interface)
         plays no part."""
         x = self.codec.inputs(raw)
         mean, logvar = self.posterior(self.encoder(x)).chunk(2, dim=-1)
-        prediction = self.decoder(reparameterise(mean, logvar), x[:, 0], raw.shape[1] - 1)
+        prediction = self.decoder(reparameterise(mean, logvar), x)
         count = len(raw)
         return ElboTerms(
             reconstruction=self.codec.log_likelihood(prediction, raw).sum() / count,
@@ -39,7 +39,7 @@ class TrajectoryVAE(nn.Module):
 
     @torch.no_grad()
     def embed(self, raw: torch.Tensor, batch_samples: int = 4096) -> torch.Tensor:
-        """The mean over one action's trajectories [S, T, ...] of their posterior means."""
+        """The mean over one action's samples [S, *sample shape] of their posterior means."""
         total = None
         for start in range(0, len(raw), batch_samples):
             mean, _ = self.posterior(self.encoder(self.codec.inputs(raw[start : start + batch_samples]))).chunk(2, dim=-1)

@@ -9,10 +9,13 @@ import numpy as np
 
 from actgen.config import RunConfig
 from actgen.datasets import ActionDataset
-from actgen.embedding.codecs import GaussianFeatures, SampleCodec
+from actgen.embedding.codecs import GaussianFeatures, MaskedVideoCodec, SampleCodec, frame_statistics
+from actgen.embedding.networks import SMALLEST_MAP
+from actgen.embedding.quality import parameter_and_type_quality
+from actgen.embedding.train import check_batches_fit
 from actgen.envs.action_sets import ActionSetSampler
 from actgen.envs.create import datasets
-from actgen.envs.create.catalog import NUM_TOOLS, ground_truth_features
+from actgen.envs.create.catalog import FEATURE_PARAMETERS, NUM_TOOLS, TOOL_TYPES, ground_truth_features, tool_type_ids
 from actgen.envs.create.env import CreateEnv, gym_action, observation_space
 from actgen.envs.create.levels import load_level
 from actgen.envs.gym_vector import GymListVectorEnv
@@ -38,11 +41,18 @@ class CreateSuite(EnvSuite):
         return observation_space(load_level(config.level), config.observation, config.frame_stack, config.state_tool_slots)
 
     def has_learned_embedder(self, run: RunConfig) -> bool:
-        return run.create.embedding_input == "state"
+        return True
 
     def check(self, run: RunConfig) -> None:
-        if run.embedding.learned and not self.has_learned_embedder(run):
-            raise UserError("a learned embedder of CREATE videos is not built yet; use --set create.embedding_input=state")
+        if not run.embedding.learned:
+            return
+        config = run.create.dataset
+        samples = config.trajectories_per_action
+        if run.create.embedding_input == "video":
+            samples = config.video_trajectories_per_action
+            if config.video_resolution <= SMALLEST_MAP:
+                raise UserError(f"create.dataset.video_resolution = {config.video_resolution} is too small for the video embedder; use more than {SMALLEST_MAP}")
+        check_batches_fit(run.embedding, train_actions=len(self.splits(run).train), samples_per_action=samples)
 
     def splits(self, run: RunConfig) -> Splits:
         return reference_splits(f"create_{run.create.split}")
@@ -57,8 +67,19 @@ class CreateSuite(EnvSuite):
         return ActionDataset(self._dataset_dir(run_dir, run.create.embedding_input))
 
     def sample_codec(self, run: RunConfig, dataset: ActionDataset, train_ids: np.ndarray) -> SampleCodec:
+        if run.create.embedding_input == "video":
+            _, channels, size, _ = dataset.manifest.sample_shape
+            return MaskedVideoCodec(channels, size, frame_statistics(dataset.samples(tool) for tool in train_ids))
         states = dataset.gather(train_ids).reshape(-1, dataset.manifest.sample_shape[-1])
         return GaussianFeatures(offset=states.mean(axis=0), scale=states.std(axis=0) + STATE_SCALE_FLOOR)
+
+    def embedding_quality(self, run: RunConfig, vectors: np.ndarray, splits: Splits) -> dict[str, float]:
+        """A linear probe to the tools' standardised parameters (all together, and each alone) and
+        nearest-neighbour type agreement, on test tools against training tools (under the
+        `full_clean` split no test tool shares a type with a training tool, so that agreement is 0)."""
+        parameters = ground_truth_features()[:, len(TOOL_TYPES) :]
+        named = {"parameters": parameters, **{name: parameters[:, column] for column, name in enumerate(FEATURE_PARAMETERS)}}
+        return parameter_and_type_quality(vectors, named, tool_type_ids(), splits.train, splits.test)
 
     def ground_truth_features(self, run: RunConfig) -> np.ndarray:
         return ground_truth_features().copy()

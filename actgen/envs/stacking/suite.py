@@ -9,6 +9,9 @@ import numpy as np
 
 from actgen.config import RunConfig
 from actgen.datasets import ActionDataset
+from actgen.embedding.codecs import PictureCodec, SampleCodec, frame_statistics
+from actgen.embedding.quality import parameter_and_type_quality
+from actgen.embedding.train import check_batches_fit
 from actgen.envs.action_sets import ActionSetSampler
 from actgen.envs.gym_vector import GymListVectorEnv
 from actgen.envs.spec import ActionHead
@@ -74,6 +77,29 @@ class StackingSuite(EnvSuite):
 
     def splits(self, run: RunConfig) -> Splits:
         return scale_splits(run.stacking.split_seed)
+
+    def has_learned_embedder(self, run: RunConfig) -> bool:
+        return True
+
+    def check(self, run: RunConfig) -> None:
+        if run.embedding.learned:
+            check_batches_fit(run.embedding, train_actions=len(self.splits(run).train), samples_per_action=run.stacking.dataset.views_per_shape)
+
+    def sample_codec(self, run: RunConfig, dataset: ActionDataset, train_ids: np.ndarray) -> SampleCodec:
+        channels, size, _ = dataset.manifest.sample_shape
+        return PictureCodec(channels, size, frame_statistics(dataset.samples(shape_id) for shape_id in train_ids))
+
+    def embedding_quality(self, run: RunConfig, vectors: np.ndarray, splits: Splits) -> dict[str, float]:
+        """Linear probes to each shape's type (one-hot), scale and angle, and nearest-neighbour
+        type agreement, on test shapes against training shapes."""
+        every = shapes.all_shapes()
+        types = np.array([s.type_index for s in every], dtype=np.int64)
+        parameters = {
+            "type": np.eye(len(SHAPE_TYPES))[types],
+            "scale": np.array([s.scale for s in every]),
+            "angle": np.array([s.angle for s in every]),
+        }
+        return parameter_and_type_quality(vectors, parameters, types, splits.train, splits.test)
 
     def generate_datasets(self, run: RunConfig, run_dir: Path, progress: bool = True) -> None:
         datasets.generate_datasets(run.stacking.dataset, run.seed, self._dataset_dir(run_dir), progress)
