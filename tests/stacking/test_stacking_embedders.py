@@ -15,6 +15,7 @@ from actgen.datasets import Manifest, generate
 from actgen.embedding.codecs import PictureCodec
 from actgen.embedding.hvae import HierarchicalVAE
 from actgen.embedding.pipeline import build_embeddings
+from actgen.embedding.vae import TrajectoryVAE
 from actgen.envs.stacking.datasets import shape_views
 from actgen.envs.suite import get_suite
 from actgen.runs import RunDir
@@ -33,7 +34,9 @@ def test_the_picture_codec_reads_real_shape_pictures_and_starts_from_their_mean(
     np.testing.assert_allclose(torch.sigmoid(codec.logit_offset).detach().numpy() - 0.5, np.clip(mean, -0.499, 0.499), atol=1e-4)
     model = HierarchicalVAE(codec, action_dim=4, instance_dim=4, encoder_dim=8, hidden_dim=8, statistic_dim=8)
     assert torch.isfinite(model.elbo_terms(torch.from_numpy(dataset.gather(np.arange(3)))).loss())
-    assert model.eval().embed(torch.from_numpy(dataset.samples(2))).shape == (4,)
+    assert model.eval().embed(torch.from_numpy(np.array(dataset.samples(2)))).shape == (4,)
+    flat = TrajectoryVAE(SUITE.sample_codec(load_config("stacking", "smoke"), dataset, np.array([0, 1])), latent_dim=4, encoder_dim=8, hidden_dim=8)
+    assert torch.isfinite(flat.elbo_terms(torch.from_numpy(dataset.gather(np.arange(3)).reshape(6, 3, SIZE, SIZE))).loss())
 
 
 @pytest.mark.parametrize("method", ["ground_truth", "random"])
