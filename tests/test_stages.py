@@ -127,3 +127,21 @@ def test_the_console_relays_the_embedders_stages_training_and_the_final_evaluati
     assert re.fullmatch(r"\[100\.0%\] version 5, 4,096 env steps, 900 steps/s, 0:0\d elapsed", lines[3])
     assert lines[4:] == ["actgen: evaluator: final test evaluation episodes 3/64",
                          "actgen: final evaluation of version 5: test success 0.500 ± 0.100 over 64 episodes"]
+
+
+def test_the_learners_rejection_counts_between_updates_leave_its_progress_on_the_console():
+    run = load_config("gridworld", "smoke")
+    training = Training()
+    with open_session(BusConfig()) as session:
+        launcher, learner = Node(session, "console-test", "launcher", "0"), Node(session, "console-test", "learner", "0")
+        console = RunProgress(launcher, run, training, quiet=True)
+        learner.publish_metrics(3, {"env_steps": 2048.0, "steps_per_second": 900.0})
+        learner.publish_metrics(3, {"rejected/malformed": 7.0})  # what `publish_new_rejections` sends
+        deadline = time.monotonic() + 30
+        while "rejected/malformed" not in training.learner and time.monotonic() < deadline:
+            console.poll()
+            time.sleep(0.01)
+        for node in (launcher, learner):
+            node.close()
+    assert training.learner["env_steps"] == 2048.0 and training.learner["rejected/malformed"] == 7.0
+    assert "2,048 env steps" in console.training_line(time.monotonic())

@@ -121,9 +121,11 @@ class RunProgress:
             self._print(f"embedder: embeddings ready ({int(values['actions'])} actions, dimension {int(values['dim'])}); training starts")
 
     def _hear_learner(self, body: dict, now: float) -> None:
-        self.training.learner = body["values"] | {"version": float(body["step"])}
-        if self.training.first_heard is None:
-            self.training.first_heard = (now, self.training.learner.get("env_steps", 0.0))
+        # Merged, not replaced: between updates the learner publishes only its rejection counts
+        # (hostile traffic), which must not wipe its env steps from the console.
+        self.training.learner = self.training.learner | body["values"] | {"version": float(body["step"])}
+        if self.training.first_heard is None and "env_steps" in body["values"]:
+            self.training.first_heard = (now, body["values"]["env_steps"])
 
     def _print_training(self, now: float) -> None:
         """A training line every REPORT_EVERY_SECONDS, and one at its last step (none after it)."""
