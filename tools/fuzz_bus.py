@@ -17,6 +17,7 @@ have stopped changing; a service's counts from before the fuzzer joined are take
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import sys
 import time
@@ -117,10 +118,11 @@ class Budget:
     seconds: float | None = None
 
 
-def hostile_stream(found: dict[str, tuple[Schema, dict]], rng: np.random.Generator, oversized_limit: int | None) -> Iterator[tuple[str, HostileMessage]]:
-    """(topic, message) without end: pass after pass, each with fresh random variants of every
+def hostile_stream(found: dict[str, tuple[Schema, dict]], rng: np.random.Generator, oversized_limit: int | None,
+                   passes: int | None = None) -> Iterator[tuple[str, HostileMessage]]:
+    """(topic, message), `passes` times (None: without end) fresh random variants of every
     topic's valid body, the topics taken in turn."""
-    while True:
+    for _ in itertools.count() if passes is None else range(passes):
         variants = {topic: hostile_messages(schema, body, rng, oversized_limit) for topic, (schema, body) in found.items()}
         for index in range(max(len(messages) for messages in variants.values())):
             for topic, messages in variants.items():
@@ -134,15 +136,14 @@ def fuzz(node: Node, seed: int, timeout: float, oversized_limit: int | None, qui
     ghosts = [node.hold_token(service, GHOST_INSTANCE) for service in GHOSTS]
     found = targets(node, timeout)
     before = watch.settle(quiet_seconds, timeout)
-    one_pass = sum(len(hostile_messages(schema, body, np.random.default_rng(seed), oversized_limit)) for schema, body in found.values())
-    total = one_pass if budget.messages is None else budget.messages
+    stream = hostile_stream(found, rng, oversized_limit, passes=1 if budget.messages is None else None)
     publishers = {topic: node.publisher(f"{node.keys.root}/{topic}", reliable=True) for topic in found}
     sent: dict[str, Counter] = {topic: Counter() for topic in found}
     expected: dict[str, Counter] = {topic: Counter() for topic in found}
     started = time.monotonic()
-    for count, (topic, message) in enumerate(hostile_stream(found, rng, oversized_limit)):
+    for count, (topic, message) in enumerate(stream):
         elapsed = time.monotonic() - started
-        if count >= total or (budget.seconds is not None and elapsed >= budget.seconds):
+        if (budget.messages is not None and count >= budget.messages) or (budget.seconds is not None and elapsed >= budget.seconds):
             break
         if budget.rate is not None and count > elapsed * budget.rate:
             time.sleep(count / budget.rate - elapsed)
@@ -151,7 +152,7 @@ def fuzz(node: Node, seed: int, timeout: float, oversized_limit: int | None, qui
         expected[topic][message.reason] += 1
         if count % PROGRESS_EVERY == 0 and count:
             watch.poll()
-            print(f"fuzz_bus: {count:,} of {total:,} sent, {count / elapsed:.0f} a second", file=sys.stderr, flush=True)
+            print(f"fuzz_bus: {count:,} sent, {count / elapsed:.0f} a second", file=sys.stderr, flush=True)
     seconds = time.monotonic() - started
     for publisher in publishers.values():
         publisher.undeclare()
