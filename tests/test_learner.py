@@ -56,7 +56,7 @@ def test_rollouts_older_than_the_maximum_lag_are_dropped_and_counted(run, table)
     old = {}
     for version in range(4):
         rollout, _ = actor.collect(version=learner.version)
-        old[version] = rollout
+        old[version], _ = actor.collect(version=learner.version)  # kept back, to arrive late
         assert learner.offer(rollout)
         learner.update()
         follow(actor, learner)
@@ -65,7 +65,7 @@ def test_rollouts_older_than_the_maximum_lag_are_dropped_and_counted(run, table)
     assert learner.offer(old[2]) and learner.offer(old[3])  # lags 2 and 1
     assert learner.dropped == {"stale": 2}
     report = learner.update()
-    assert report.lags == [2, 1] and report.rollouts == 2
+    assert report.lags == [2, 1] and report.rollouts == 2 and report.actors == [old[2].actor, old[3].actor]
 
 
 def test_rollouts_left_waiting_are_dropped_once_they_grow_too_stale(run, table):
@@ -80,6 +80,23 @@ def test_rollouts_left_waiting_are_dropped_once_they_grow_too_stale(run, table):
         lags += learner.update(2).lags
     assert lags == [0, 0, 1, 1, 2, 2]
     assert learner.dropped == {"stale": 2} and learner.pending == []
+
+
+def test_a_rollout_sent_again_is_trained_on_once(run, table):
+    """An actor resends its last rollout while the learner stays at its version (it may have been
+    lost): a copy that arrives before or after the update that took it is dropped and counted,
+    while another rollout of the same actor, version and sequence number with other samples is not."""
+    learner = new_learner(run, table)
+    rollout = Actor(run, table, "actor-0", seed=0).collect()[0]
+    twin = Actor(run, table, "actor-0", seed=1).collect()[0]
+    assert (twin.actor, twin.sequence, twin.version) == (rollout.actor, rollout.sequence, rollout.version)
+    copy = Rollout.from_body(rollout.to_body())
+    assert learner.offer(rollout) and not learner.offer(copy)
+    assert learner.offer(twin)
+    report = learner.update()
+    assert report.rollouts == 2
+    assert not learner.offer(Rollout.from_body(rollout.to_body()))  # lag 1: not stale, already taken
+    assert learner.dropped == {"duplicate": 2} and learner.pending == []
 
 
 def test_updates_count_versions_and_environment_steps(run, table):

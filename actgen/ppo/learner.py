@@ -32,6 +32,8 @@ class UpdateReport:
     rollouts: int
     lags: list[int]
     stats: dict[str, float]
+    actors: list[str]
+    """The actor of each rollout in the batch."""
 
 
 class PPOLearner:
@@ -39,7 +41,10 @@ class PPOLearner:
 
     A rollout collected with weights more than `max_policy_lag` versions older than the current
     ones is dropped and counted; the rest are corrected by the PPO ratio, which divides by the
-    behaviour log-probabilities the actor recorded.
+    behaviour log-probabilities the actor recorded. An actor sends its last rollout again when the
+    learner comes back from an absence (a link or the router down) still at the version it was
+    collected for, since it may have been lost on the way; a copy of one already taken is dropped
+    and counted (`duplicate`), so no rollout is trained on twice.
     """
 
     def __init__(self, policy: Policy, embeddings: torch.Tensor, run: RunConfig, device: torch.device):
@@ -56,6 +61,8 @@ class PPOLearner:
         self.env_steps = 0
         self.pending: list[Rollout] = []
         self.dropped: Counter[str] = Counter()
+        self.taken: dict[bytes, int] = {}
+        """The digest of every rollout taken that is not yet too stale to come again, with its version."""
 
     @property
     def finished(self) -> bool:
@@ -66,6 +73,11 @@ class PPOLearner:
         if self._too_stale(rollout):
             self.dropped["stale"] += 1
             return False
+        digest = rollout.digest()
+        if digest in self.taken:
+            self.dropped["duplicate"] += 1
+            return False
+        self.taken[digest] = rollout.version
         self.pending.append(rollout)
         return True
 
@@ -94,14 +106,17 @@ class PPOLearner:
         self.version += 1
         self.env_steps += batch_env_steps
         self._expire_pending()
-        return UpdateReport(self.version, self.env_steps, batch_env_steps, len(rollouts), lags, stats)
+        return UpdateReport(self.version, self.env_steps, batch_env_steps, len(rollouts), lags, stats, [rollout.actor for rollout in rollouts])
 
     def _expire_pending(self) -> None:
-        """Drop (and count) the rollouts still waiting that the new version has made too stale."""
+        """Drop (and count) the rollouts still waiting that the new version has made too stale, and
+        forget the digests of those taken that could only come again too stale."""
         fresh = [rollout for rollout in self.pending if not self._too_stale(rollout)]
         if len(fresh) < len(self.pending):
             self.dropped["stale"] += len(self.pending) - len(fresh)
             self.pending = fresh
+        oldest = self.version - self.run.learner.max_policy_lag
+        self.taken = {digest: version for digest, version in self.taken.items() if version >= oldest}
 
     @torch.no_grad()
     def _batch(self, rollouts: list[Rollout]) -> Batch:

@@ -9,6 +9,7 @@ policy lag). Where an episode was truncated, the observation it reached is in `t
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
 from typing import Any
@@ -48,6 +49,14 @@ class Rollout(FlatMessage):
     @property
     def env_steps(self) -> int:
         return int(self.choice.size)
+
+    def digest(self) -> bytes:
+        """What tells a copy of this rollout (an actor's resend) from another one: a hash of who
+        collected it and of what was sampled, which two collections share with no real chance."""
+        content = hashlib.blake2b(f"{self.actor}/{self.incarnation}/{self.version}/{self.sequence}".encode(), digest_size=16)
+        for array in (self.choice, self.params, self.logp, self.reward):
+            content.update(np.ascontiguousarray(array).tobytes())
+        return content.digest()
 
     def action_sets(self) -> np.ndarray:
         """The set of every step, [T, N, K]."""
