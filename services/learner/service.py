@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import secrets
 import time
+from collections import Counter
 
 import numpy as np
 import torch
@@ -34,6 +35,9 @@ class LearnerService:
         self.finished_early = False
         self.producers: set[str] = set()
         """Actors that have delivered a rollout this start (sync mode waits for those alive)."""
+        self.received: Counter[str] = Counter()
+        self.used: Counter[str] = Counter()
+        """Per actor, this start: rollouts that passed the checks, and those trained on."""
         self.batching = BatchRule.of(run)
 
     def run(self) -> None:
@@ -61,12 +65,17 @@ class LearnerService:
     def _loop(self) -> None:
         rollouts = self.node.inbox(self.node.keys.rollouts(), schemas.ROLLOUT, capacity=1024)
         actors = self.node.watch("actor")
+        seen_alive: set[str] = set()
         started, started_steps = time.perf_counter(), self.learner.env_steps
         while not self.node.check_stop():
             for _, body in rollouts.drain(self._rollout_context()):
                 self.producers.add(body["actor"])
+                self.received[body["actor"]] += 1
                 self.learner.offer(Rollout.from_body(body))
             alive = actors.poll()
+            if alive != seen_alive:
+                log.info("live actors: %s", ", ".join(sorted(alive)) or "none")
+                seen_alive = set(alive)
             if self.node.finish_requested and not self.finished_early and not self.learner.finished:
                 self._finish_early()
             presence = ActorPresence(alive=alive, departed=set(actors.departed), producers=self.producers)
@@ -79,6 +88,7 @@ class LearnerService:
             update_started = time.perf_counter()
             report = self.learner.update(batch_rollouts)
             update_seconds = time.perf_counter() - update_started
+            self.used.update(report.actors)
             if report.version % self.run_config.learner.checkpoint_every == 0 or self._finished():
                 self.learner.save_checkpoint(self.checkpoint)
             self._publish_weights()
@@ -131,5 +141,7 @@ class LearnerService:
             "rollouts": float(report.rollouts),
             "live_actors": float(actors),
             **{f"dropped/{reason}": float(count) for reason, count in self.learner.dropped.items()},
+            **{f"received/{actor}": float(count) for actor, count in self.received.items()},
+            **{f"used/{actor}": float(count) for actor, count in self.used.items()},
         }
         self.node.publish_metrics(report.version, values)
