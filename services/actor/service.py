@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import logging
 import time
 import zlib
+from enum import Enum
 
 import numpy as np
 
@@ -20,6 +22,18 @@ from actgen.ppo.rollout import EpisodeReport, RolloutCollector
 from actgen.ppo.weights import PolicyWeights
 from actgen.runs import RunDir
 from services.common import LearnerWeights, fetch_embeddings
+
+
+log = logging.getLogger("actgen.actor")
+
+
+class Pickup(Enum):
+    """What looking for newer weights found."""
+
+    LEARNER_AWAY = "the learner is gone or restarting"
+    PUBLISHED = "only what was published was looked at"
+    ASKED = "the learner's queryable was asked, as every actor.weights_refetch_seconds"
+    RETURNED = "the learner's token came back within the same learner start, and its queryable was asked"
 
 
 def actor_seed(run_seed: int, instance: str) -> int:
@@ -44,6 +58,7 @@ class ActorService:
         self.learner = LearnerWeights(node, self.model_id, {name: tensor.numpy() for name, tensor in self.agent.policy.state_dict().items()})
         self.weights = node.inbox(node.keys.weights, schemas.WEIGHTS, capacity=2, latest_only=True)
         self.version, self.final, self.latency = -1, False, 0.0
+        self.learner_away = False
         latest = node.wait_for(self.learner.fetch, "weights")
         if latest is None:
             return
@@ -53,7 +68,11 @@ class ActorService:
 
     def _loop(self, collector: RolloutCollector) -> None:
         node = self.node
-        rollouts = node.publisher(node.keys.rollouts(self.instance), reliable=True)
+        self.rollouts = node.publisher(node.keys.rollouts(self.instance), reliable=True)
+        self.last_rollout: tuple[int, bytes] | None = None
+        self.last_rollout_unsure = False
+        """Whether the learner's token went and came back since the last rollout was sent: it may not have arrived."""
+        self.resent = 0
         episodes = node.publisher(node.keys.episodes(self.instance))
         self.frames = node.publisher(node.keys.frames(self.instance))
         self.steps_taken = 0
@@ -61,19 +80,24 @@ class ActorService:
         self.collected_version, collected = -1, 0
         started, steps = time.perf_counter(), 0
         while not node.check_stop():
-            if not self._pick_up_weights(ask=time.monotonic() - self.adopted_at > self.run_config.actor.weights_refetch_seconds):
+            pickup = self._pick_up_weights(ask=time.monotonic() - self.adopted_at > self.run_config.actor.weights_refetch_seconds)
+            if pickup is Pickup.LEARNER_AWAY:
                 node.publish_new_rejections(collector.sequence)
                 time.sleep(POLL_SECONDS)
                 continue
             if self.final:
                 break
             if self.version == self.collected_version and collected >= per_version:
+                self.last_rollout_unsure |= pickup is Pickup.RETURNED
+                if self.last_rollout_unsure and pickup in (Pickup.RETURNED, Pickup.ASKED):
+                    self._resend_last_rollout()
                 time.sleep(POLL_SECONDS)
                 continue
             rollout, finished = collector.collect(self._act, self.version, self.model_id, self.learner.incarnation)
             collected = collected + 1 if rollout.version == self.collected_version else 1
             self.collected_version = rollout.version
-            rollouts.put(encode(schemas.ROLLOUT, rollout.to_body()))
+            self.last_rollout, self.last_rollout_unsure = (rollout.version, encode(schemas.ROLLOUT, rollout.to_body())), False
+            self.rollouts.put(self.last_rollout[1])
             for episode in finished:
                 episodes.put(encode(schemas.EPISODE, EpisodeReport(self.instance, self.version, episode).to_body()))
                 node.keep_in_table(self.version, {"episode/return": episode.episode_return, "episode/score": episode.score,
@@ -89,28 +113,49 @@ class ActorService:
         self.steps_taken += 1
         return choice, params, log_prob
 
-    def _pick_up_weights(self, ask: bool) -> bool:
-        """Take newer weights if there are any, also from the learner's queryable if `ask`; False
-        while the learner is gone or restarting (a rollout collected now would belong to a learner
-        start that no longer exists)."""
+    def _pick_up_weights(self, ask: bool) -> Pickup:
+        """Take newer weights if there are any, also from the learner's queryable if `ask` or the
+        learner's token has just come back. While the learner is gone or restarting, nothing is
+        collected: a rollout collected now would belong to a learner start that no longer exists."""
         if self.learner.learner_gone():
-            return False
-        offered = []
+            if not self.learner_away:
+                log.info("the learner's liveliness token went at version %d: waiting for it", self.version)
+            self.learner_away = True
+            return Pickup.LEARNER_AWAY
+        offered, outcome = [], Pickup.PUBLISHED
         if ask:
             self.adopted_at = time.monotonic()
-        if ask or self.learner.learner_restarted():
+        returned = self.learner.learner_restarted()
+        if ask or returned:
             previous = self.learner.incarnation
             latest = self.learner.fetch()
             if latest is None:
-                return False
+                return Pickup.LEARNER_AWAY
             if latest.incarnation != previous:
                 self.version = self.collected_version = -1
+                self.last_rollout = None
+            else:
+                outcome = Pickup.RETURNED if returned else Pickup.ASKED
+            if returned:
+                log.info("the learner is back (start %s, version %d)", latest.incarnation, latest.version)
+            self.learner_away = False
             offered.append(latest)
         offered += self.learner.published(self.weights, current_version=self.version)
         for weights in offered:
-            if weights.version > self.version:
-                self._adopt(weights)
-        return True
+            if weights.version > self.version or (weights.final and weights.version == self.version):
+                self._adopt(weights)  # a `finish` makes the current version final without an update
+        return outcome
+
+    def _resend_last_rollout(self) -> None:
+        """The learner's token went and came back (a link or the router was down) and it still
+        serves the version this actor's last rollout was collected for: that rollout may have been
+        lost on the way (zenoh does not say), and the learner may be waiting for it. Send it again,
+        now and at every refetch until newer weights come; a copy the learner already has is
+        dropped there (`duplicate`)."""
+        if self.last_rollout is not None and self.last_rollout[0] == self.version:
+            self.rollouts.put(self.last_rollout[1])
+            self.resent += 1
+            log.info("sent the last rollout (version %d) again: it may have been lost while the learner was away", self.version)
 
     def _adopt(self, weights: PolicyWeights) -> None:
         self.adopted_at = time.monotonic()
@@ -131,7 +176,7 @@ class ActorService:
 
     def _metrics(self, finished: list[EpisodeSummary], steps_per_second: float) -> dict[str, float]:
         values = {"steps_per_second": steps_per_second, "version": float(self.version), "weights_latency_ms": 1000.0 * self.latency,
-                  "episodes": float(len(finished))}
+                  "episodes": float(len(finished)), "rollouts_resent": float(self.resent)}
         if finished:
             values["episode_return"] = float(np.mean([e.episode_return for e in finished]))
             values["score"] = float(np.mean([e.score for e in finished]))
