@@ -1,8 +1,12 @@
-"""`deploy/control.sh finish|stop --run DIR`: ask the launcher running DIR to end its run.
+"""`deploy/control.sh finish|stop --run DIR [--bus-config FILE]`: ask a running run to end.
 
 finish: training ends now, the final evaluation runs and results.json is written (the launcher
 exits with 0). stop: every service stops at once, without results (the launcher exits with 2).
-Exit status here: 0 when the launcher was reached, 2 when it could not be.
+
+On one machine the command goes to the launcher's router (`DIR/launcher.json`) once the launcher
+answers. A multi-host run has no launcher: with `--bus-config` (the operator's profile,
+`launcher.json5` from deploy/zenoh/make-certs.sh) it goes through that profile's router once the
+learner answers, the service that ends training. Exit status: 0 when reached, 2 when not.
 """
 
 from __future__ import annotations
@@ -26,16 +30,20 @@ FLUSH_SECONDS = 0.5
 """Time for the command to leave before the session closes."""
 
 
-def send(run_dir: Path, command: str, reason: str) -> None:
-    endpoint, run_id = RunDir(run_dir).read_launcher_address()
-    with open_session(BusConfig(mode="client", connect=[endpoint], listen=[])) as session:
+def send(run_dir: Path, command: str, reason: str, bus_config: str | None = None) -> None:
+    if bus_config:
+        bus, run_id, answering, where = BusConfig(config_file=bus_config), RunDir(run_dir).run_id, "learner", f"the router of {bus_config}"
+    else:
+        endpoint, run_id = RunDir(run_dir).read_launcher_address()
+        bus, answering, where = BusConfig(mode="client", connect=[endpoint], listen=[]), "launcher", endpoint
+    with open_session(bus) as session:
         node = Node(session, run_id, "control", "0")
         try:
-            launcher = node.watch("launcher")
+            service = node.watch(answering)
             deadline = time.monotonic() + REACH_SECONDS
-            while "0" not in launcher.poll():
+            while not service.poll():
                 if time.monotonic() > deadline:
-                    raise UserError(f"no launcher answers at {endpoint} for {run_dir}")
+                    raise UserError(f"no {answering} of run {run_id} answers at {where}")
                 time.sleep(POLL_SECONDS * 10)
             node.publisher(node.keys.control, reliable=True).put(encode(schemas.CONTROL, {"command": command, "reason": reason}))
             time.sleep(FLUSH_SECONDS)
@@ -49,8 +57,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("command", choices=("finish", "stop"), help="finish: evaluate and write results now; stop: end without results")
     parser.add_argument("--run", required=True, type=Path, metavar="DIR", help="the run directory the launcher is running")
     parser.add_argument("--reason", default="asked from the command line")
+    parser.add_argument("--bus-config", metavar="FILE", help="a multi-host run: the operator's zenoh profile (deploy/zenoh/launcher.json5)")
     args = parser.parse_args(argv)
-    send(args.run, args.command, args.reason)
+    send(args.run, args.command, args.reason, args.bus_config)
     print(f"actgen: asked the run in {args.run} to {args.command}")
     return 0
 
