@@ -9,7 +9,6 @@ import ipaddress
 import json
 import os
 import re
-import shutil
 import socket
 import subprocess
 import sys
@@ -22,6 +21,7 @@ import pytest
 from actgen.bus.session import effective_settings, open_session, zenoh_config
 from actgen.config import BusConfig, load_config
 from services.launch.launcher import router_bus
+from netns import namespaces, netns_unavailable
 
 ROOT = Path(__file__).resolve().parents[1]
 MAKE_CERTS = ROOT / "deploy" / "zenoh" / "make-certs.sh"
@@ -153,67 +153,18 @@ def test_mutual_tls_admits_only_the_runs_certificates_and_roles_limit_publishing
     assert_roles_enforced(learner, actor)
 
 
-NAMESPACE_NET = ipaddress.ip_network("10.231.0.0/24")
-
-
-@contextmanager
-def namespaces(names: dict[str, str]) -> Iterator[dict[str, str]]:
-    """Network namespaces of this test alone: a "router" one with a bridge, and one per host,
-    each on the bridge through a veth pair with its own address; all deleted at the end."""
-    addresses = {role: str(NAMESPACE_NET[i + 1]) for i, role in enumerate(names)}
-    made: list[str] = []
-
-    def ip(*args: str, namespace: str | None = None) -> None:
-        prefix = ["ip", "netns", "exec", namespace] if namespace else []
-        subprocess.run([*prefix, "ip", *args], check=True, capture_output=True, timeout=30)
-
-    try:
-        for name in names.values():
-            subprocess.run(["ip", "netns", "add", name], check=True, capture_output=True, timeout=30)
-            made.append(name)
-            ip("link", "set", "lo", "up", namespace=name)
-        bridge_ns = names["router"]
-        ip("link", "add", "br0", "type", "bridge", namespace=bridge_ns)
-        ip("link", "set", "br0", "up", namespace=bridge_ns)
-        for index, (role, name) in enumerate(names.items()):
-            inside, outside = f"ag{os.getpid() % 10000}h{index}", f"ag{os.getpid() % 10000}b{index}"
-            ip("link", "add", inside, "type", "veth", "peer", "name", outside)
-            ip("link", "set", inside, "netns", name)
-            ip("link", "set", outside, "netns", bridge_ns)
-            ip("link", "set", outside, "master", "br0", namespace=bridge_ns)
-            ip("link", "set", outside, "up", namespace=bridge_ns)
-            ip("addr", "add", f"{addresses[role]}/{NAMESPACE_NET.prefixlen}", "dev", inside, namespace=name)
-            ip("link", "set", inside, "up", namespace=name)
-        yield addresses
-    finally:
-        for name in made:
-            subprocess.run(["ip", "netns", "delete", name], capture_output=True, timeout=30)
-
-
-def netns_unavailable() -> str | None:
-    if os.geteuid() != 0 or shutil.which("ip") is None:
-        return "needs root and iproute2"
-    probe = f"actgen-probe-{os.getpid()}"
-    made = subprocess.run(["ip", "netns", "add", probe], capture_output=True, text=True)
-    if made.returncode != 0:
-        return f"ip netns is not permitted here: {made.stderr.strip()}"
-    subprocess.run(["ip", "netns", "delete", probe], capture_output=True)
-    return None
-
-
 def test_across_network_namespaces_as_separate_hosts(tmp_path):
     reason = netns_unavailable()
     if reason:
         pytest.skip(reason)
-    names = {role: f"actgen-{os.getpid()}-{role}" for role in ("router", "learner", "actor", "stranger")}
-    with namespaces(names) as addresses:
-        certs = make_certs(tmp_path / "certs", f"{addresses['router']}:7447")
-        inside = {role: ("ip", "netns", "exec", name) for role, name in names.items()}
-        with router(certs / "router.json5", inside["router"]):
+    with namespaces(("router", "learner", "actor", "stranger")) as machines:
+        certs = make_certs(tmp_path / "certs", f"{machines.address['router']}:7447")
+        with router(certs / "router.json5", machines.prefix("router")):
             learner, actor, stranger = hosts(
-                host(certs / "learner.json5", "learner", "actor", inside["learner"]),
-                host(certs / "actor-0.json5", "actor", "learner", inside["actor"]),
-                host(profile_without_certificate(certs / "actor-0.json5", tmp_path / "anonymous.json5"), "actor", "learner", inside["stranger"]),
+                host(certs / "learner.json5", "learner", "actor", machines.prefix("learner")),
+                host(certs / "actor-0.json5", "actor", "learner", machines.prefix("actor")),
+                host(profile_without_certificate(certs / "actor-0.json5", tmp_path / "anonymous.json5"), "actor", "learner",
+                     machines.prefix("stranger")),
             )
     assert not stranger["connected"]
     assert_roles_enforced(learner, actor)
