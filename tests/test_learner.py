@@ -82,6 +82,19 @@ def test_rollouts_left_waiting_are_dropped_once_they_grow_too_stale(run, table):
     assert learner.dropped == {"stale": 2} and learner.pending == []
 
 
+def test_rollouts_that_never_arrived_are_counted_as_lost_from_the_gaps_in_an_actors_sequence(run, table):
+    learner = new_learner(run, table)
+    actor, other = Actor(run, table, "actor-0", seed=0), Actor(run, table, "actor-1", seed=1)
+    sent = [actor.collect()[0] for _ in range(4)]
+    for rollout in (sent[0], other.collect()[0], sent[3]):  # actor-0's 1 and 2 went nowhere
+        learner.offer(rollout)
+    assert learner.dropped == {"lost": 2}
+    restarted = Actor(run, table, "actor-0", seed=0)  # numbers its rollouts from 0 again
+    for rollout in (restarted.collect()[0], restarted.collect()[0], other.collect()[0]):
+        learner.offer(rollout)
+    assert learner.dropped == {"lost": 2} and len(learner.pending) == 6
+
+
 def test_updates_count_versions_and_environment_steps(run, table):
     learner = new_learner(run, table)
     first, second = Actor(run, table, "actor-0", seed=0), Actor(run, table, "actor-1", seed=1)

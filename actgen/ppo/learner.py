@@ -56,6 +56,8 @@ class PPOLearner:
         self.env_steps = 0
         self.pending: list[Rollout] = []
         self.dropped: Counter[str] = Counter()
+        """Rollouts not trained on, by reason: `stale` (dropped here), `lost` (never arrived)."""
+        self._last_sequence: dict[str, int] = {}
 
     @property
     def finished(self) -> bool:
@@ -63,11 +65,21 @@ class PPOLearner:
 
     def offer(self, rollout: Rollout) -> bool:
         """Keep a rollout for the next update, unless it is too stale: whether it was kept."""
+        self._count_lost(rollout)
         if self._too_stale(rollout):
             self.dropped["stale"] += 1
             return False
         self.pending.append(rollout)
         return True
+
+    def _count_lost(self, rollout: Rollout) -> None:
+        """Count the rollouts of an actor that never came: the gaps in its sequence numbers (such
+        as one published while this learner was stopped, which reached no one). A number lower
+        than the last one starts the count again (the actor restarted); so does a start of the learner."""
+        last = self._last_sequence.get(rollout.actor)
+        if last is not None and rollout.sequence > last + 1:
+            self.dropped["lost"] += rollout.sequence - last - 1
+        self._last_sequence[rollout.actor] = rollout.sequence
 
     def _too_stale(self, rollout: Rollout) -> bool:
         return self.version - rollout.version > self.run.learner.max_policy_lag
