@@ -92,19 +92,27 @@ class ActorService:
     def _pick_up_weights(self, ask: bool) -> bool:
         """Take newer weights if there are any, also from the learner's queryable if `ask`; False
         while the learner is gone or restarting (a rollout collected now would belong to a learner
-        start that no longer exists)."""
+        start that no longer exists).
+
+        Once the learner is back, this version's rollouts are collected anew: those published
+        while its token was away reached no learner (zenoh delivers to the subscribers there are),
+        and if the learner came back from a stop with the same weights, it would wait for them
+        while the actor, its quota for the version spent, waited for newer weights."""
         if self.learner.learner_gone():
             return False
         offered = []
         if ask:
             self.adopted_at = time.monotonic()
-        if ask or self.learner.learner_restarted():
+        returned = self.learner.learner_restarted()
+        if ask or returned:
             previous = self.learner.incarnation
             latest = self.learner.fetch()
             if latest is None:
                 return False
             if latest.incarnation != previous:
-                self.version = self.collected_version = -1
+                self.version = -1
+            if returned or latest.incarnation != previous:
+                self.collected_version = -1
             offered.append(latest)
         offered += self.learner.published(self.weights, current_version=self.version)
         for weights in offered:
