@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import time
 import zlib
 
@@ -20,6 +21,8 @@ from actgen.ppo.rollout import EpisodeReport, RolloutCollector
 from actgen.ppo.weights import PolicyWeights
 from actgen.runs import RunDir
 from services.common import LearnerWeights, fetch_embeddings
+
+log = logging.getLogger("actgen.actor")
 
 
 def actor_seed(run_seed: int, instance: str) -> int:
@@ -112,6 +115,7 @@ class ActorService:
             if latest.incarnation != previous:
                 self.version = -1
             if returned or latest.incarnation != previous:
+                log.info("the learner's token is back (start %s, version %d): collecting anew", latest.incarnation, latest.version)
                 self.collected_version = -1
             offered.append(latest)
         offered += self.learner.published(self.weights, current_version=self.version)
