@@ -1,6 +1,7 @@
 """Back-pressure (issue 20, item 5): the learner of a distributed smoke run is stopped (SIGSTOP)
-for a minute, right after an update, and continued (SIGCONT). Meanwhile the memory (VmRSS) of
-every process of the run is sampled once a second.
+for a minute, right after an update, and continued (SIGCONT). Meanwhile the memory of every
+process of the run (VmRSS, and RssAnon: the heap, where queued messages would be) is sampled
+once a second.
 
 What must hold: the actors and the recorder keep bounded memory (an actor collects at most
 `actor.rollouts_per_version` rollouts with one weights version and none while the learner's
@@ -112,8 +113,9 @@ def test_a_stopped_learner_holds_nobody_up_and_training_resumes(tmp_path):
         assert run.pid("learner") == learner and "learner restarted" not in run.output() and "learner stopped answering" not in run.output()
         for label, limit in limits.items():
             assert len(watch.pids(label)) == 1, f"{label} was restarted"
-            growth = watch.peak_rss(label, "stopped") - watch.last_rss(label, "before")
-            assert growth <= limit + MARGIN_BYTES, f"{label} grew by {growth / 2**20:.1f} MiB while the learner was stopped"
+            for field in ("rss_bytes", "anon_bytes"):
+                growth = watch.growth(label, "stopped", field)
+                assert growth <= limit + MARGIN_BYTES, f"{label}'s {field} grew by {growth / 2**20:.1f} MiB while the learner was stopped"
         # Nobody collects ahead of a stopped learner: at most rollouts_per_version with each version it had published.
         for entries in during_stop.values():
             per_version = Counter(int(entry["version"]) for entry in entries)
