@@ -20,7 +20,7 @@ import signal
 from collections import Counter
 
 import pytest
-from bus_run import WAIT_SECONDS, RunUnderTest
+from bus_run import RunUnderTest
 from memory_watch import MemoryWatch
 
 from actgen.envs.suite import get_suite
@@ -46,7 +46,7 @@ WEIGHTS_INBOX = 2
 MARGIN_BYTES = 16 * 2**20
 """What a service's resident memory may wander by in a minute of its ordinary work (allocator,
 interpreter, zenoh's transmission queues of 2 batches of 64 KiB per priority and link), over what its
-queues can hold; the growth measured during the stop was a few MiB or less (docs/reliability.md)."""
+queues can hold; the growth measured during the stop was 7.2 MiB at most (docs/reliability.md)."""
 
 
 def held_by_an_actor(run) -> int:
@@ -55,17 +55,17 @@ def held_by_an_actor(run) -> int:
     suite = get_suite(run.env)
     spec = suite.spec(run)
     policy = make_policy(run, spec, embedding_dim(run))
-    return run.actor.rollouts_per_version * rollout_bytes(run, spec, policy.param_width) + WEIGHTS_INBOX * weights_bytes(policy)
+    return run.actor.rollouts_per_version * rollout_bytes(run, spec, max(spec.head.param_dim, policy.param_width)) + WEIGHTS_INBOX * weights_bytes(policy)
 
 
 def held_by_the_recorder(run) -> int:
-    """The most the recorder holds because of the stop: every actor's last rollouts, and its open chunk."""
+    """The most the recorder holds because of the stop: every actor's share, and its open chunk."""
     return run.actor.actors * held_by_an_actor(run) + run.record.chunk_kb * 1024
 
 
-def rollouts_published(run: RunUnderTest, actor: str, start: int, end: int | None = None) -> list[dict[str, float]]:
-    """The metrics an actor published with each rollout, from its `start`-th metrics to its `end`-th."""
-    return [entry for entry in run.history.get(("actor", actor), [])[start:end] if "version" in entry]
+def rollouts_published(run: RunUnderTest, actor: str, start: int) -> list[dict[str, float]]:
+    """The metrics an actor published with each rollout, from its `start`-th metrics on."""
+    return [entry for entry in run.history.get(("actor", actor), [])[start:] if "version" in entry]
 
 
 @pytest.mark.slow  # three minutes or more on the shared 2-core machine: a minute's stop, and a run around it
