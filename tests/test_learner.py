@@ -54,9 +54,10 @@ def test_rollouts_older_than_the_maximum_lag_are_dropped_and_counted(run, table)
     learner = new_learner(run, table)
     actor = Actor(run, table)
     old = {}
+    late = Actor(run, table, "actor-late", seed=1)
     for version in range(4):
         rollout, _ = actor.collect(version=learner.version)
-        old[version], _ = actor.collect(version=learner.version)  # kept back, to arrive late
+        old[version], _ = late.collect(version=learner.version)  # kept back, to arrive late (in its own order)
         assert learner.offer(rollout)
         learner.update()
         follow(actor, learner)
@@ -97,6 +98,19 @@ def test_a_rollout_sent_again_is_trained_on_once(run, table):
     assert report.rollouts == 2
     assert not learner.offer(Rollout.from_body(rollout.to_body()))  # lag 1: not stale, already taken
     assert learner.dropped == {"duplicate": 2} and learner.pending == []
+
+
+def test_rollouts_that_never_arrived_are_counted_as_lost_from_the_gaps_in_an_actors_sequence(run, table):
+    learner = new_learner(run, table)
+    actor, other = Actor(run, table, "actor-0", seed=0), Actor(run, table, "actor-1", seed=1)
+    sent = [actor.collect()[0] for _ in range(4)]
+    for rollout in (sent[0], other.collect()[0], sent[3]):  # actor-0's 1 and 2 went nowhere
+        learner.offer(rollout)
+    assert learner.dropped == {"lost": 2}
+    restarted = Actor(run, table, "actor-0", seed=2)  # numbers its rollouts from 0 again (other samples: not copies)
+    for rollout in (restarted.collect()[0], restarted.collect()[0], other.collect()[0]):
+        learner.offer(rollout)
+    assert learner.dropped == {"lost": 2} and len(learner.pending) == 6
 
 
 def test_updates_count_versions_and_environment_steps(run, table):

@@ -295,7 +295,7 @@ def check_rejoins(entries: list[dict], router_up_at: float) -> None:
 def check_accounting(run: MultiHostRun) -> dict:
     """No rollout trained on was stale, none twice, and every rollout the learner took in was used,
     dropped (stale, or a copy an actor sent again) or is still waiting; per actor, what it sent and
-    what reached the learner."""
+    what reached the learner; and how many never came (`lost`, from the gaps in their numbers)."""
     assert max(run.metrics("learner", "lag_max")) <= run.run_dir.read_config().learner.max_policy_lag
     accounting: dict[str, dict[str, int]] = {}
     for actor in ("actor-0", "actor-1"):
@@ -304,8 +304,8 @@ def check_accounting(run: MultiHostRun) -> dict:
         received, used = int(run.learner(f"received/{actor}")), int(run.used(actor))
         assert used <= received <= collected + 1 + resent, (actor, used, received, collected, resent)
         accounting[actor] = {"collected": collected, "resent": resent, "received": received, "used": used}
-    dropped = {reason: int(run.learner(f"dropped/{reason}")) for reason in ("stale", "duplicate")}
-    waiting = sum(entry["received"] - entry["used"] for entry in accounting.values()) - sum(dropped.values())
+    dropped = {reason: int(run.learner(f"dropped/{reason}")) for reason in ("stale", "duplicate", "lost")}
+    waiting = sum(entry["received"] - entry["used"] for entry in accounting.values()) - dropped["stale"] - dropped["duplicate"]
     assert waiting >= 0
     return {"rollouts": accounting | {"dropped": dropped, "waiting_at_the_end": waiting}}
 
