@@ -11,7 +11,6 @@ version (what a `finish` publishes) end the actor.
 
 from __future__ import annotations
 
-import socket
 import subprocess
 import sys
 import time
@@ -19,6 +18,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import zenoh
+from hosts import free_port
 from rl_helpers import ground_truth_table, policy_for, policy_tensors, smoke_config
 
 from actgen.bus import schemas
@@ -74,12 +74,6 @@ class PlayedLearner:
         final = encode(schemas.WEIGHTS, weights.to_body() | {"final": True, "published_at": time.time()})
         self.answers[self.keys.weights] = final
         self.session.put(self.keys.weights, final, congestion_control=zenoh.CongestionControl.BLOCK)
-
-
-def free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 def test_an_actor_resends_its_last_rollout_only_when_the_learner_comes_back_and_ends_on_final_weights(tmp_path):

@@ -9,7 +9,6 @@ import ipaddress
 import json
 import os
 import re
-import socket
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -21,10 +20,9 @@ import pytest
 from actgen.bus.session import effective_settings, open_session, zenoh_config
 from actgen.config import BusConfig, load_config
 from services.launch.launcher import router_bus
-from netns import namespaces, netns_unavailable
+from hosts import free_port, make_certs, namespaces, netns_unavailable
 
 ROOT = Path(__file__).resolve().parents[1]
-MAKE_CERTS = ROOT / "deploy" / "zenoh" / "make-certs.sh"
 HOST = Path(__file__).with_name("closed_bus_host.py")
 RUN_ID = "closed-bus"
 TIMEOUT = 120
@@ -71,13 +69,6 @@ def _address(hex_address: str) -> str:
     if len(raw) == 4:
         return str(ipaddress.IPv4Address(raw[::-1]))
     return str(ipaddress.IPv6Address(b"".join(raw[i:i + 4][::-1] for i in range(0, 16, 4))))
-
-
-def make_certs(directory: Path, router: str, *extra: str) -> Path:
-    done = subprocess.run(["bash", str(MAKE_CERTS), str(directory), "--router", router, "--actors", "1", *extra],
-                          capture_output=True, text=True, timeout=TIMEOUT)
-    assert done.returncode == 0, done.stderr
-    return directory
 
 
 def profile_without_certificate(profile: Path, out: Path) -> Path:
@@ -131,12 +122,6 @@ def assert_roles_enforced(learner: dict, actor: dict) -> None:
     from_learner = [message for message in actor["received"] if message[1].startswith("learner:")]
     assert from_actor == [["rollouts/actor-0", "actor:allowed"], ["metrics/actor/actor-0", "actor:done"]]
     assert from_learner == [["weights", "learner:allowed"], ["metrics/learner/0", "learner:done"]]
-
-
-def free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 def test_mutual_tls_admits_only_the_runs_certificates_and_roles_limit_publishing(tmp_path):

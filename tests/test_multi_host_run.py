@@ -35,13 +35,12 @@ from pathlib import Path
 
 import pytest
 from multi_host_client import FORGED_MODEL_ID, FORGED_VERSION_AHEAD
-from netns import Hosts, namespaces, netns_unavailable
+from hosts import Hosts, make_certs, namespaces, netns_unavailable
 
 from actgen.record.metrics_table import read_metrics
 from actgen.runs import RunDir
 
 ROOT = Path(__file__).resolve().parents[1]
-MAKE_CERTS = ROOT / "deploy" / "zenoh" / "make-certs.sh"
 CLIENT = Path(__file__).with_name("multi_host_client.py")
 ROLES = ("router", "embedder", "learner", "evaluator", "actor-0", "actor-1", "operator", "rogue")
 SERVICES = ("embedder", "learner", "evaluator", "actor-0", "actor-1")
@@ -191,13 +190,6 @@ def prepare(run_dir: Path) -> None:
     assert done.returncode == 0, done.stdout + done.stderr
 
 
-def make_certs(directory: Path, router: str) -> Path:
-    done = subprocess.run(["bash", str(MAKE_CERTS), str(directory), "--router", router, "--actors", "3"],
-                          capture_output=True, text=True, timeout=WAIT_SECONDS)
-    assert done.returncode == 0, done.stderr
-    return directory
-
-
 @pytest.mark.slow
 @pytest.mark.timeout(3600)
 def test_a_whole_run_across_hosts_survives_link_loss_router_loss_and_a_rogue_actor(tmp_path):
@@ -205,7 +197,7 @@ def test_a_whole_run_across_hosts_survives_link_loss_router_loss_and_a_rogue_act
     if reason:
         pytest.skip(reason)
     with namespaces(ROLES) as hosts:
-        certs = make_certs(tmp_path / "certs", f"{hosts.address['router']}:{ROUTER_PORT}")
+        certs = make_certs(tmp_path / "certs", f"{hosts.address['router']}:{ROUTER_PORT}", actors=3)
         run = MultiHostRun(tmp_path, hosts, certs)
         prepare(run.run_dir.path)
         try:

@@ -1,19 +1,24 @@
-"""Network namespaces that stand in for separate hosts in the multi-host tests: a "router" one with
-a bridge, and one per other host, each on the bridge through a veth pair with its own address. They
-are the test's own (named after its process id) and deleted at the end, also when it fails."""
+"""What the multi-host tests make their hosts of: network namespaces that stand in for separate
+hosts (a "router" one with a bridge, and one per other host, each on the bridge through a veth pair
+with its own address; the test's own, named after its process id and deleted at the end, also when
+it fails), the run's certificates (deploy/zenoh/make-certs.sh), and free loopback ports."""
 
 from __future__ import annotations
 
 import ipaddress
 import os
 import shutil
+import socket
 import subprocess
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
+from pathlib import Path
 
 NAMESPACE_NET = ipaddress.ip_network("10.231.0.0/24")
 COMMAND_SECONDS = 30
+MAKE_CERTS = Path(__file__).resolve().parents[1] / "deploy" / "zenoh" / "make-certs.sh"
+CERTS_SECONDS = 120
 
 
 @dataclass(frozen=True)
@@ -80,3 +85,18 @@ def netns_unavailable() -> str | None:
         return f"ip netns is not permitted here: {made.stderr.strip()}"
     subprocess.run(["ip", "netns", "delete", probe], capture_output=True)
     return None
+
+
+def make_certs(directory: Path, router: str, actors: int = 1) -> Path:
+    """A run's CA, certificates and zenoh profiles in `directory`, for a router reached at `router`."""
+    done = subprocess.run(["bash", str(MAKE_CERTS), str(directory), "--router", router, "--actors", str(actors)],
+                          capture_output=True, text=True, timeout=CERTS_SECONDS)
+    assert done.returncode == 0, done.stderr
+    return directory
+
+
+def free_port() -> int:
+    """A TCP port on loopback that nothing listens on now."""
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
