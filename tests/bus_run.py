@@ -137,8 +137,8 @@ class RunUnderTest:
     def pid(self, service: str, instance: str = "0") -> int:
         """The process id of a running service (a child of the launcher)."""
         def find() -> int | None:
-            for child in _children(self.launcher.pid):
-                words = _command_line(child)
+            for child in child_processes(self.launcher.pid):
+                words = command_line(child)
                 if f"services.{service}" in words and words[words.index("--instance") + 1] == instance:
                     return child
             return None
@@ -168,14 +168,14 @@ class RunUnderTest:
                 self.launcher.wait()
 
 
-def _children(pid: int) -> list[int]:
+def child_processes(pid: int) -> list[int]:
     try:
         return [int(child) for child in Path(f"/proc/{pid}/task/{pid}/children").read_text().split()]
     except OSError:
         return []
 
 
-def _command_line(pid: int) -> list[str]:
+def command_line(pid: int) -> list[str]:
     try:
         return Path(f"/proc/{pid}/cmdline").read_bytes().decode(errors="replace").split("\0")
     except OSError:

@@ -14,7 +14,7 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 
-from bus_run import RunUnderTest, _children, _command_line
+from bus_run import RunUnderTest, child_processes, command_line
 
 KIB = 1024
 
@@ -44,8 +44,8 @@ def service_processes(run: RunUnderTest) -> dict[str, int]:
     """The launcher (which holds the router) and each service it runs now, by label
     (`learner/0`, `actor/actor-1`), with their process ids."""
     processes = {"launcher/0": run.launcher.pid}
-    for child in _children(run.launcher.pid):
-        words = _command_line(child)
+    for child in child_processes(run.launcher.pid):
+        words = command_line(child)
         service = next((word.removeprefix("services.") for word in words if word.startswith("services.")), None)
         if service is not None and "--instance" in words:
             processes[f"{service}/{words[words.index('--instance') + 1]}"] = child

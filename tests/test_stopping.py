@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pytest
 import torch
-from bus_run import POLL_SECONDS, WAIT_SECONDS, RunUnderTest, _children
+from bus_run import POLL_SECONDS, WAIT_SECONDS, RunUnderTest, child_processes
 
 from actgen.datasets import dataset_exists
 from actgen.ppo.learner import load_checkpoint_state
@@ -60,7 +60,7 @@ class Tracked(RunUnderTest):
 def descendants(pid: int) -> set[int]:
     found, pending = set(), [pid]
     while pending:
-        children = _children(pending.pop())
+        children = child_processes(pending.pop())
         found.update(children)
         pending += children
     return found
