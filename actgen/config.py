@@ -144,14 +144,26 @@ class ActorConfig(Section):
     envs_per_actor: PositiveInt = 16
     frame_every: NonNegativeInt = 256
     """Steps of env 0 between rendered frames sent to the viewer (0: none)."""
-    rollouts_per_version: PositiveInt = 2
-    """An actor collects at most this many rollouts with one weights version, then waits for newer
-    weights: collection overlaps the learner's update without running ahead into rollouts the
-    learner would drop as stale (sync mode: one)."""
+    rollouts_ahead: PositiveInt = 2
+    """Rollouts an actor may collect ahead of newer weights (`actgen.ppo.rollout.RolloutPacer`):
+    2 collects the next rollout while the learner trains on the last one, which the learner then
+    trains on one version late; 1 waits for every version (sync mode: always 1)."""
     weights_refetch_seconds: PositiveFloat = 2.0
     """After this long without newer weights, an actor asks the learner's queryable for its
     latest ones, so that a publication it missed (crowded out of its inbox) cannot stall the run."""
     torch_threads: PositiveInt = 1
+
+    @model_validator(mode="before")
+    @classmethod
+    def _renamed_setting(cls, values: object) -> object:
+        """Configs saved before call `rollouts_ahead` `rollouts_per_version`; at 1, its value in
+        every preset, the pacing is the same (at 2 it collected two rollouts with every version,
+        half of which went stale)."""
+        old_name = "rollouts_per_version"
+        if isinstance(values, dict) and old_name in values and "rollouts_ahead" not in values:
+            values = {**values, "rollouts_ahead": values[old_name]}
+            del values[old_name]
+        return values
 
 
 class LearnerConfig(Section):

@@ -34,7 +34,7 @@ from actgen.embedding.table import EmbeddingTable
 from actgen.envs.gridworld.suite import SUITE
 from actgen.policy.agent import Agent
 from actgen.policy.build import make_policy, policy_embeddings
-from actgen.ppo.update import PREPARED_ONCE
+from actgen.ppo.update import PREPARED_ONCE, make_optimizer
 
 SQUARE = 1024
 """Side of the square product that shows the BLAS's best case."""
@@ -68,9 +68,9 @@ def main() -> None:
     learner, batch = fixed_batch()
     steps = len(batch)
     with FlopCounterMode(display=False) as counter:
-        timed_update(learner, batch, PREPARED_ONCE)
+        timed_update(learner, batch, PREPARED_ONCE, make_optimizer)
     flops = counter.get_total_flops()
-    update = median_seconds(lambda: timed_update(learner, batch, PREPARED_ONCE), args.repeats)
+    update = median_seconds(lambda: timed_update(learner, batch, PREPARED_ONCE, make_optimizer), args.repeats)
 
     run = learner.run
     minibatch = steps // run.ppo.minibatches

@@ -5,6 +5,7 @@ the in-process mode (every service a thread of one process), with the learner's 
 
     python benchmarks/throughput.py               # every mode
     python benchmarks/throughput.py --updates 40  # longer runs, steadier figures
+    python benchmarks/throughput.py --set actor.rollouts_ahead=2   # any setting, in every mode
 
 Each mode is a real run of the grid world started by the launcher, with the `local` preset's
 rollout and batch sizes and ground-truth embeddings (so that no embedder is trained), without the
@@ -12,13 +13,16 @@ recorder and the viewer (benchmarks/recording.py measures those). An observer
 process on the run's bus records the metrics the learner and the actors publish and when each
 weights version reaches it. The learner's rate is measured from its published env_steps between
 its WARMUP_UPDATES-th update and its last, so that start-up is left out. Figures are printed,
-never asserted; the CPU time of other processes on the machine during each run is printed too.
+never asserted; the CPU time of other processes on the machine during each run is printed too,
+and the actors' idle fraction (the part of their time since their first weights not spent
+collecting: waiting for weights, mostly while the learner updates).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import resource
 import signal
@@ -76,6 +80,8 @@ class Figures:
     """Median time from the learner's publish to an actor adopting the weights (between rollouts)."""
     lag_mean: float
     dropped: float
+    actors_idle: float
+    """The actors' mean idle fraction at their last rollout (nan where the actors do not report it)."""
     updates: int
     wall_seconds: float
     other_cores: float
@@ -95,7 +101,7 @@ def observe(endpoint: str, run_id: str, output: Path) -> None:
             for _, body in weights.drain():
                 lines.write(json.dumps({"weights": body["version"], "delivery_ms": 1000.0 * (time.time() - body["published_at"])}) + "\n")
             for _, body in metrics.drain():
-                lines.write(json.dumps({"service": body["service"], "step": body["step"], "time": body["time"], "values": body["values"]}) + "\n")
+                lines.write(json.dumps({"service": body["service"], "instance": body["instance"], "step": body["step"], "time": body["time"], "values": body["values"]}) + "\n")
             time.sleep(POLL_SECONDS / 2)
         node.close()
 
@@ -114,11 +120,11 @@ def own_cpu_seconds() -> float:
                for field in ("ru_utime", "ru_stime"))
 
 
-def run_mode(mode: Mode, updates: int, root: Path) -> Figures:
+def run_mode(mode: Mode, updates: int, root: Path, overrides: list[str]) -> Figures:
     run_dir = RunDir(root / mode.label.replace(",", "").replace(" ", "-"))
-    local = load_config("gridworld", "local")
+    local = load_config("gridworld", "local", overrides)
     rollout = local.ppo.rollout_steps * local.actor.envs_per_actor
-    run = load_config("gridworld", "local", [*BENCHMARK_SETTINGS, f"ppo.total_env_steps={rollout * mode.actors * (updates + WARMUP_UPDATES)}"])
+    run = load_config("gridworld", "local", [*BENCHMARK_SETTINGS, *overrides, f"ppo.total_env_steps={rollout * mode.actors * (updates + WARMUP_UPDATES)}"])
     run.actor.actors = mode.actors
     run.learner.sync = mode.sync
     run_dir.prepare(run)
@@ -141,7 +147,9 @@ def summarise(records: list[dict], wall: float, other_cores: float) -> Figures:
     steady = learner[WARMUP_UPDATES - 1:]
     first, last = steady[0], steady[-1]
     rate = (last["values"]["env_steps"] - first["values"]["env_steps"]) / (last["time"] - first["time"])
-    pickups = [r["values"]["weights_latency_ms"] for r in records if r.get("service") == "actor" and r["values"]["version"] >= WARMUP_UPDATES]
+    actors = [r for r in records if r.get("service") == "actor"]
+    pickups = [r["values"]["weights_latency_ms"] for r in actors if r["values"]["version"] >= WARMUP_UPDATES]
+    last_idle = {r["instance"]: r["values"].get("idle_fraction", math.nan) for r in sorted(actors, key=lambda r: r["time"])}
     return Figures(
         steps_per_second=rate,
         update_seconds_per_1000_steps=statistics.mean(r["values"]["update_seconds_per_1000_steps"] for r in steady),
@@ -149,6 +157,7 @@ def summarise(records: list[dict], wall: float, other_cores: float) -> Figures:
         pickup_ms=statistics.median(pickups) if pickups else float("nan"),
         lag_mean=statistics.mean(r["values"]["lag_mean"] for r in steady),
         dropped=last["values"].get("dropped/stale", 0.0),
+        actors_idle=statistics.mean(last_idle.values()) if last_idle else math.nan,
         updates=len(learner),
         wall_seconds=wall,
         other_cores=other_cores,
@@ -158,25 +167,27 @@ def summarise(records: list[dict], wall: float, other_cores: float) -> Figures:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--updates", type=int, default=20, help="learner updates measured in each mode (after the warm-up)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a setting of every mode's run (repeatable)")
     parser.add_argument("--observe", nargs=3, metavar=("ENDPOINT", "RUN_ID", "OUTPUT"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.observe:
         observe(args.observe[0], args.observe[1], Path(args.observe[2]))
         return
-    local = load_config("gridworld", "local")
+    local = load_config("gridworld", "local", args.set)
     print(f"grid world, {local.actor.envs_per_actor} envs per actor, rollouts of {local.ppo.rollout_steps} steps, "
-          f"{local.ppo.epochs} epochs x {local.ppo.minibatches} minibatches; {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}")
+          f"{local.ppo.epochs} epochs x {local.ppo.minibatches} minibatches, {local.actor.rollouts_ahead} rollouts ahead"
+          f"{' (' + ', '.join(args.set) + ')' if args.set else ''}; {os.cpu_count()} cores, load average {os.getloadavg()[0]:.1f}")
     results = {}
     with tempfile.TemporaryDirectory(prefix="actgen-throughput-") as root:
         for mode in MODES:
-            results[mode.label] = figures = run_mode(mode, args.updates, Path(root))
+            results[mode.label] = figures = run_mode(mode, args.updates, Path(root), args.set)
             print(f"  {mode.label:24s} done in {figures.wall_seconds:5.1f} s", flush=True)
     print()
     print(f"{'mode':24s} {'steps/s':>9s} {'update s/1k':>11s} {'delivery ms':>11s} {'pickup ms':>9s} {'lag':>5s} "
-          f"{'stale':>5s} {'updates':>7s} {'other cores':>11s}")
+          f"{'stale':>5s} {'updates':>7s} {'actors idle':>11s} {'other cores':>11s}")
     for label, f in results.items():
         print(f"{label:24s} {f.steps_per_second:9,.0f} {f.update_seconds_per_1000_steps:11.3f} {f.delivery_ms:11.1f} {f.pickup_ms:9.0f} "
-              f"{f.lag_mean:5.2f} {f.dropped:5.0f} {f.updates:7d} {f.other_cores:11.2f}")
+              f"{f.lag_mean:5.2f} {f.dropped:5.0f} {f.updates:7d} {f.actors_idle:11.2f} {f.other_cores:11.2f}")
     in_process = results["in-process, 2 actors"].steps_per_second
     print()
     for label in ("sync, 2 actors", "distributed, 2 actors", "distributed, 1 actor"):

@@ -19,6 +19,7 @@ import dataclasses
 import statistics
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import torch
@@ -30,11 +31,12 @@ from actgen.envs.gridworld.suite import SUITE
 from actgen.policy.agent import Agent
 from actgen.policy.build import make_policy, policy_embeddings
 from actgen.ppo.learner import PPOLearner
-from actgen.ppo.reference import PLAIN
+from actgen.ppo.reference import PLAIN, plain_optimizer
 from actgen.ppo.rollout import RolloutCollector
-from actgen.ppo.update import PREPARED_ONCE, Batch, UpdatePath, ppo_update
+from actgen.ppo.update import PREPARED_ONCE, Batch, UpdatePath, make_optimizer, ppo_update
 
-PATHS = {"plain": PLAIN, "learner": PREPARED_ONCE}
+PATHS = {"plain": (PLAIN, plain_optimizer), "learner": (PREPARED_ONCE, make_optimizer)}
+"""Each update's path and optimizer."""
 PROFILED_OPS = 15
 
 
@@ -53,10 +55,10 @@ def fixed_batch() -> tuple[PPOLearner, Batch]:
     return learner, learner._batch(rollouts)
 
 
-def timed_update(learner: PPOLearner, batch: Batch, path: UpdatePath) -> float:
-    """Seconds of one update from the learner's weights, on a copy of the policy."""
+def timed_update(learner: PPOLearner, batch: Batch, path: UpdatePath, make_optimizer: Callable) -> float:
+    """Seconds of one update from the learner's weights, on a copy of the policy, with the optimizer `make_optimizer` builds."""
     policy = copy.deepcopy(learner.policy)
-    optimizer = torch.optim.Adam(policy.parameters(), lr=learner.config.lr, eps=learner.config.adam_eps)
+    optimizer = make_optimizer(policy, learner.config)
     started = time.perf_counter()
     ppo_update(policy, learner.embeddings, optimizer, dataclasses.replace(batch), learner.config,
                learner.run.policy.param_entropy_coef, torch.Generator().manual_seed(0), path)
@@ -67,8 +69,8 @@ def compare(learner: PPOLearner, batch: Batch, threads: int, repeats: int) -> No
     torch.set_num_threads(threads)
     seconds: dict[str, list[float]] = {name: [] for name in PATHS}
     for _ in range(repeats):
-        for name, path in PATHS.items():
-            seconds[name].append(timed_update(learner, batch, path))
+        for name, (path, optimizer) in PATHS.items():
+            seconds[name].append(timed_update(learner, batch, path, optimizer))
     medians = {name: statistics.median(values) for name, values in seconds.items()}
     for name, median in medians.items():
         print(f"{threads} thread(s)  {name:9s}  {1000 * median:6.1f} ms an update  {1000 * median / (len(batch) / 1000):5.1f} ms per 1,000 env steps")
@@ -78,7 +80,7 @@ def compare(learner: PPOLearner, batch: Batch, threads: int, repeats: int) -> No
 def profile_update(learner: PPOLearner, batch: Batch) -> None:
     torch.set_num_threads(1)
     with profile(activities=[ProfilerActivity.CPU]) as profiler:
-        timed_update(learner, batch, PREPARED_ONCE)
+        timed_update(learner, batch, *PATHS["learner"])
     print(profiler.key_averages().table(sort_by="self_cpu_time_total", row_limit=PROFILED_OPS))
 
 
@@ -89,7 +91,7 @@ def main() -> None:
     learner, batch = fixed_batch()
     print(f"batch: {len(batch):,} env steps, {learner.config.epochs} epochs x {learner.config.minibatches} minibatches, "
           f"sets of {batch.action_sets.shape[1]}, {learner.embeddings.shape[0]:,} actions")
-    timed_update(learner, batch, PREPARED_ONCE)  # warm-up
+    timed_update(learner, batch, *PATHS["learner"])  # warm-up
     for threads in (1, 2):
         compare(learner, batch, threads, args.repeats)
     profile_update(learner, batch)

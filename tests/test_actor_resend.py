@@ -77,7 +77,7 @@ class PlayedLearner:
 
 
 def test_an_actor_resends_its_last_rollout_only_when_the_learner_comes_back_and_ends_on_final_weights(tmp_path):
-    run = smoke_config("actor.actors=1", "actor.rollouts_per_version=1")  # as the local presets
+    run = smoke_config("actor.actors=1", "actor.rollouts_ahead=1")  # as the local presets
     run_dir = RunDir(tmp_path / "resend").prepare(run)
     table = ground_truth_table(run)
     weights = PolicyWeights(incarnation=LEARNER_START, version=0, model_id=table.model_id, env_steps=0, final=False,

@@ -4,7 +4,7 @@ process of the run (VmRSS, and RssAnon: the heap, where queued messages would be
 once a second.
 
 What must hold: the actors and the recorder keep bounded memory (an actor collects at most
-`actor.rollouts_per_version` rollouts with one weights version and none while the learner's
+`actor.rollouts_ahead` rollouts with one weights version and none while the learner's
 liveliness token is away, so nothing piles up behind the stopped learner); the launcher does not
 take the stopped learner for hung; and training resumes once it continues: actors that see its
 token come back at the version of their last rollout send that rollout again (before, a rollout
@@ -34,7 +34,7 @@ OVERRIDES = (
     "embedding.method=ground_truth",  # the embedder is not what this test is about
     "ppo.total_env_steps=100000000",  # the test ends the run with a `finish` on the control key
     "ppo.rollout_steps=512",  # a rollout takes longer than the lease: the one collected when the learner stops goes out after its token went
-    "actor.rollouts_per_version=1",  # as in the local presets: that one rollout is all an actor collects with the weights of the stop
+    "actor.rollouts_ahead=1",  # as in the local presets: that one rollout is all an actor collects with the weights of the stop
     "bus.lease_ms=1000",  # the stopped learner's token goes after a second
     # Longer than the stop: the launcher must not kill and restart the stopped learner, whose token
     # stays away the whole minute (it would after 10 s by default); services wait as long for the launcher.
@@ -55,7 +55,7 @@ def held_by_an_actor(run) -> int:
     suite = get_suite(run.env)
     spec = suite.spec(run)
     policy = make_policy(run, spec, embedding_dim(run))
-    return run.actor.rollouts_per_version * rollout_bytes(run, spec, max(spec.head.param_dim, policy.param_width)) + WEIGHTS_INBOX * weights_bytes(policy)
+    return run.actor.rollouts_ahead * rollout_bytes(run, spec, max(spec.head.param_dim, policy.param_width)) + WEIGHTS_INBOX * weights_bytes(policy)
 
 
 def held_by_the_recorder(run) -> int:
@@ -116,10 +116,10 @@ def test_a_stopped_learner_holds_nobody_up_and_training_resumes(tmp_path):
             for field in ("rss_bytes", "anon_bytes"):
                 growth = watch.growth(label, "stopped", field)
                 assert growth <= limit + MARGIN_BYTES, f"{label}'s {field} grew by {growth / 2**20:.1f} MiB while the learner was stopped"
-        # Nobody collects ahead of a stopped learner: at most rollouts_per_version with each version it had published.
+        # Nobody collects ahead of a stopped learner: at most rollouts_ahead with each version it had published.
         for entries in during_stop.values():
             per_version = Counter(int(entry["version"]) for entry in entries)
-            assert max(per_version, default=0) <= version_at_stop and max(per_version.values(), default=0) <= config.actor.rollouts_per_version, during_stop
+            assert max(per_version, default=0) <= version_at_stop and max(per_version.values(), default=0) <= config.actor.rollouts_ahead, during_stop
         # What the learner never got is counted, and no more than was sent while it was stopped.
         lost = int(resumed.get("dropped/lost", 0)) - int(stats_at_stop.get("dropped/lost", 0))
         assert 0 <= lost <= sum(len(entries) for entries in during_stop.values())

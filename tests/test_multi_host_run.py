@@ -48,7 +48,7 @@ ROUTER_PORT = 7447
 OVERRIDES = (
     "ppo.total_env_steps=100000000",  # ended by a finish once the faults are over
     "ppo.lr_env_steps=100000000",
-    "actor.rollouts_per_version=1",  # as the local presets: one actor alone fills a batch while the other is away
+    "actor.rollouts_ahead=1",  # as the local presets: one actor alone fills a batch while the other is away
     "learner.checkpoint_every=5",
     "evaluator.every_versions=1000000",  # the final evaluation only: the machine's cores go to training
 )

@@ -27,7 +27,7 @@ ACTORS = ("actor-0", "actor-1")
 # One rollout per actor and version: an update takes two rollouts, so each version waits for both
 # actors, and a slow-starting actor-1 still has every topic of its own in this short run.
 SMOKE = ["--preset", "smoke", "--quiet", "--set", "embedding.method=ground_truth", "--set", "ppo.total_env_steps=1024",
-         "--set", "actor.rollouts_per_version=1", "--set", "evaluator.val_episodes=16", "--set", "evaluator.final_episodes=16",
+         "--set", "actor.rollouts_ahead=1", "--set", "evaluator.val_episodes=16", "--set", "evaluator.final_episodes=16",
          "--set", "actor.frame_every=16", "--set", "record.spawn_viewer=false"]
 RERUN = str(Path(sys.executable).with_name("rerun"))
 

@@ -1,21 +1,23 @@
 """The PPO update of actgen/ppo/update.py (observations prepared once per update, the utility
 head's [B, K, hidden] tensor made once) against the plain one of actgen/ppo/reference.py on a
 fixed batch of real grid-world rollouts: the same losses and gradients, bit for bit on one thread
-(what the learner runs on) and to float tolerance on two."""
+(what the learner runs on) and to float tolerance on two; a whole update the same bit for bit with
+the same optimizer, and close to it with the learner's fused Adam."""
 
 from __future__ import annotations
 
 import contextlib
 import copy
 import dataclasses
+from collections.abc import Callable
 
 import numpy as np
 import pytest
 import torch
 
 from actgen.ppo.learner import PPOLearner
-from actgen.ppo.reference import PLAIN
-from actgen.ppo.update import PREPARED_ONCE, Batch, UpdatePath, ppo_terms, ppo_update
+from actgen.ppo.reference import PLAIN, plain_optimizer
+from actgen.ppo.update import PREPARED_ONCE, Batch, UpdatePath, make_optimizer, ppo_terms, ppo_update
 from rl_helpers import Actor, ground_truth_table, policy_for, smoke_config
 
 
@@ -94,16 +96,35 @@ def test_losses_and_gradients_match_the_plain_update(trained, threads):
     assert_same(plain_gradients, gradients, exact=threads == 1)
 
 
-def test_a_whole_update_on_one_thread_is_bit_identical_to_the_plain_one(trained):
+def whole_update(learner: PPOLearner, batch: Batch, path: UpdatePath, make: Callable) -> tuple[dict[str, float], dict[str, torch.Tensor]]:
+    """The statistics and the weights after one update of `learner`'s policy by `path`, with the optimizer `make` builds."""
+    policy = copy.deepcopy(learner.policy)
+    with torch_threads(1):
+        stats = ppo_update(policy, learner.embeddings, make(policy, learner.config), dataclasses.replace(batch), learner.config,
+                           learner.run.policy.param_entropy_coef, torch.Generator().manual_seed(0), path)
+    return stats, policy.state_dict()
+
+
+def test_a_whole_update_on_one_thread_is_bit_identical_to_the_plain_one_with_the_same_optimizer(trained):
     learner, batch = trained
-    results = []
-    for path in (PLAIN, PREPARED_ONCE):
-        policy = copy.deepcopy(learner.policy)
-        optimizer = torch.optim.Adam(policy.parameters(), lr=learner.config.lr, eps=learner.config.adam_eps)
-        with torch_threads(1):
-            stats = ppo_update(policy, learner.embeddings, optimizer, dataclasses.replace(batch), learner.config,
-                               learner.run.policy.param_entropy_coef, torch.Generator().manual_seed(0), path)
-        results.append((stats, policy.state_dict()))
-    (plain_stats, plain_weights), (stats, weights) = results
+    plain_stats, plain_weights = whole_update(learner, batch, PLAIN, plain_optimizer)
+    stats, weights = whole_update(learner, batch, PREPARED_ONCE, plain_optimizer)
     assert stats == plain_stats
     assert_same(plain_weights, weights, exact=True)
+
+
+def test_the_learners_update_with_fused_adam_reaches_the_plain_updates_weights(trained):
+    """Fused Adam rounds differently, and Adam's step divides by the root of each gradient's
+    running square, so where a gradient is near zero a rounding difference grows: the weights
+    agree to within 1% of how far the update moved each tensor, not bit for bit."""
+    learner, batch = trained
+    plain_stats, plain_weights = whole_update(learner, batch, PLAIN, plain_optimizer)
+    stats, weights = whole_update(learner, batch, PREPARED_ONCE, make_optimizer)
+    assert stats.keys() == plain_stats.keys()
+    for name, value in plain_stats.items():
+        assert stats[name] == pytest.approx(value, rel=1e-4, abs=1e-6), name
+    before = learner.policy.state_dict()
+    for name, _ in learner.policy.named_parameters():
+        moved = float((plain_weights[name] - before[name]).abs().max())
+        assert moved > 0, name
+        assert float((weights[name] - plain_weights[name]).abs().max()) <= 0.01 * moved, name

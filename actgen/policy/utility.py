@@ -261,17 +261,38 @@ class UtilityPolicy(StateActorCritic):
         return PolicyOutput(logits, self.critic_value(x, state), self.param_distribution(state))
 
 
+class RowLookup(torch.autograd.Function):
+    """rows[ids] for a table [A, H] and ids [...]: [..., H]. Its backward adds each looked-up
+    row's gradient into its row of the table with index_add_, in the ids' order, which on the CPU
+    is about twice as fast as the embedding lookup's sorting backward and gives the same sums
+    (tests/test_update_equivalence.py)."""
+
+    @staticmethod
+    def forward(ctx, rows: torch.Tensor, ids: torch.Tensor) -> torch.Tensor:
+        ctx.save_for_backward(ids)
+        ctx.table_rows = rows.shape[0]
+        looked_up = rows.new_empty(*ids.shape, rows.shape[1])  # not a view, so that callers may change it in place
+        torch.index_select(rows, 0, ids.reshape(-1), out=looked_up.view(-1, rows.shape[1]))
+        return looked_up
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor, None]:
+        (ids,) = ctx.saved_tensors
+        width = grad.shape[-1]
+        table = grad.new_zeros(ctx.table_rows, width)
+        return table.index_add_(0, ids.reshape(-1), grad.reshape(-1, width)), None
+
+
 def utility_hidden(state_part: torch.Tensor, keys: torch.Tensor, action_sets: torch.Tensor) -> torch.Tensor:
     """ReLU(state_part + keys[action_sets]) [B, K, hidden], for `state_part` [B, hidden].
 
-    The one [B, K, hidden] tensor of the utility head's forward is made once and added to and
-    rectified in place; the gather is an embedding lookup, whose backward sums the gradient of
-    each action's rows in order (where `keys[action_sets]` backs up through index_put). On one
-    thread the values and gradients are bit-identical to torch.relu(state_part.unsqueeze(1) +
-    keys[action_sets]), in about 60% of its time (docs/gridworld.md); on more threads index_put
-    sums in no fixed order, the lookup in the same order as on one.
+    The one [B, K, hidden] tensor of the utility head's forward is made once (`RowLookup`) and
+    added to and rectified in place, where torch.relu(state_part.unsqueeze(1) + keys[action_sets])
+    makes three, and backs the gather up through index_put, which on more than one thread sums in
+    no fixed order. The values and gradients are the same to float tolerance, bit for bit on one
+    thread, in about half of its time (docs/gridworld.md).
     """
-    return nn.functional.embedding(action_sets, keys).add_(state_part.unsqueeze(1)).relu_()
+    return RowLookup.apply(keys, action_sets).add_(state_part.unsqueeze(1)).relu_()
 
 
 def log_prob_and_entropy(output: PolicyOutput, choice: torch.Tensor, params: torch.Tensor, continuous_entropy_coef: float) -> tuple[torch.Tensor, torch.Tensor]:

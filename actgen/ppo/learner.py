@@ -17,7 +17,7 @@ from actgen.policy.baselines import Policy
 from actgen.ppo.gae import advantages, next_values
 from actgen.ppo.normalize import ReturnScaler
 from actgen.ppo.rollout import Rollout
-from actgen.ppo.update import Batch, linear_lr, ppo_update
+from actgen.ppo.update import Batch, linear_lr, make_optimizer, ppo_update
 from actgen.runs import RunDir
 
 CHECKPOINT_FORMAT = "actgen-learner-checkpoint-1"
@@ -54,7 +54,7 @@ class PPOLearner:
         self.run = run
         self.config = run.ppo
         self.device = device
-        self.optimizer = torch.optim.Adam(policy.parameters(), lr=self.config.lr, eps=self.config.adam_eps)
+        self.optimizer = make_optimizer(self.policy, self.config)
         self.generator = torch.Generator().manual_seed(run.seed)
         self.reward_scaler = ReturnScaler(self.config.gamma)
         self.version = 0

@@ -1,12 +1,15 @@
 """The PPO update as first written, kept as the reference that the faster one in update.py is
 tested (tests/test_update_equivalence.py) and measured (benchmarks/update_speed.py) against:
 each minibatch prepares its own observations, and the utility head gathers the action keys
-by advanced indexing and adds and rectifies out of place."""
+by advanced indexing and adds and rectifies out of place, and Adam runs torch's default
+implementation (a loop of operations over the parameters) instead of its fused kernel."""
 
 from __future__ import annotations
 
 import torch
 
+from actgen.config import PPOConfig
+from actgen.policy.baselines import Policy
 from actgen.policy.utility import PolicyOutput, UtilityPolicy
 from actgen.ppo.update import UpdatePath
 
@@ -21,3 +24,8 @@ def plain_forward(policy: UtilityPolicy, obs: torch.Tensor, action_sets: torch.T
 
 PLAIN = UpdatePath(prepare=lambda policy, obs: obs, forward=plain_forward)
 """Raw observations in, prepared again by every minibatch's forward."""
+
+
+def plain_optimizer(policy: Policy, config: PPOConfig) -> torch.optim.Adam:
+    """Adam as first written, torch's default implementation."""
+    return torch.optim.Adam(policy.parameters(), lr=config.lr, eps=config.adam_eps)

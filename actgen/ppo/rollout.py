@@ -138,3 +138,29 @@ class RolloutCollector:
         )
         self.sequence += 1
         return rollout, episodes
+
+
+class RolloutPacer:
+    """How many rollouts an actor may collect before it needs newer weights (its turns).
+
+    The learner trains on one rollout per actor per version, so each newer version it publishes
+    gives an actor one turn, and an actor holds at most `ahead` turns: a slow actor cannot save
+    turns up and then flood the learner with rollouts that would go stale. A learner's first
+    weights give all `ahead` turns. With `ahead` 1 an actor waits for every version; with 2 it
+    collects its next rollout while the learner trains on its last one, which the learner then
+    trains on one version late.
+    """
+
+    def __init__(self, ahead: int):
+        self.ahead = ahead
+        self.turns = 0
+
+    def adopt(self, previous_version: int, version: int) -> None:
+        """Newer weights were taken; `previous_version` is -1 for a learner start's first ones."""
+        self.turns = self.ahead if previous_version < 0 else min(self.ahead, self.turns + version - previous_version)
+
+    def may_collect(self) -> bool:
+        return self.turns > 0
+
+    def collected(self) -> None:
+        self.turns -= 1

@@ -34,6 +34,13 @@ class Batch:
         return Batch(*(getattr(self, name)[index] for name in self.__dataclass_fields__))
 
 
+def make_optimizer(policy: Policy, config: PPOConfig) -> torch.optim.Adam:
+    """Adam with torch's fused kernel: one pass over all the parameters, not one per tensor and
+    operation (on the CPU about a third of the time of the default; the same steps to float
+    tolerance, tests/test_update_equivalence.py)."""
+    return torch.optim.Adam(policy.parameters(), lr=config.lr, eps=config.adam_eps, fused=True)
+
+
 def linear_lr(config: PPOConfig, env_steps: int) -> float:
     """The learning rate after `env_steps`: linear from lr to lr * lr_final_fraction over lr_env_steps."""
     progress = min(1.0, env_steps / config.lr_env_steps)
@@ -106,7 +113,7 @@ def ppo_update(policy: Policy, embeddings: torch.Tensor, optimizer: torch.optim.
             terms = ppo_terms(output, minibatch, config, param_entropy_coef)
             optimizer.zero_grad(set_to_none=True)
             terms["loss"].backward()
-            nn.utils.clip_grad_norm_(policy.parameters(), config.max_grad_norm)
+            nn.utils.clip_grad_norm_(policy.parameters(), config.max_grad_norm, foreach=True)
             optimizer.step()
             for name, value in terms.items():
                 sums[name] = sums.get(name, 0.0) + float(value.detach())

@@ -18,7 +18,7 @@ from actgen.envs.suite import get_suite
 from actgen.envs.vector import EpisodeSummary
 from actgen.policy.agent import Agent
 from actgen.policy.build import make_policy, policy_embeddings
-from actgen.ppo.rollout import EpisodeReport, RolloutCollector
+from actgen.ppo.rollout import EpisodeReport, RolloutCollector, RolloutPacer
 from actgen.ppo.weights import PolicyWeights
 from actgen.runs import RunDir
 from services.common import LearnerWeights, fetch_embeddings
@@ -59,6 +59,7 @@ class ActorService:
         self.weights = node.inbox(node.keys.weights, schemas.WEIGHTS, capacity=2, latest_only=True)
         self.version, self.final, self.latency = -1, False, 0.0
         self.learner_away = False
+        self.pacer = RolloutPacer(1 if run.learner.sync else run.actor.rollouts_ahead)
         latest = node.wait_for(self.learner.fetch, "weights")
         if latest is None:
             return
@@ -76,9 +77,7 @@ class ActorService:
         episodes = node.publisher(node.keys.episodes(self.instance))
         self.frames = node.publisher(node.keys.frames(self.instance))
         self.steps_taken = 0
-        per_version = 1 if self.run_config.learner.sync else self.run_config.actor.rollouts_per_version
-        self.collected_version, collected = -1, 0
-        started, steps = time.perf_counter(), 0
+        started, steps, collecting = time.perf_counter(), 0, 0.0
         while not node.check_stop():
             pickup = self._pick_up_weights(ask=time.monotonic() - self.adopted_at > self.run_config.actor.weights_refetch_seconds)
             if pickup is Pickup.LEARNER_AWAY:
@@ -87,15 +86,16 @@ class ActorService:
                 continue
             if self.final:
                 break
-            if self.version == self.collected_version and collected >= per_version:
+            if not self.pacer.may_collect():
                 self.last_rollout_unsure |= pickup is Pickup.RETURNED
                 if self.last_rollout_unsure and pickup in (Pickup.RETURNED, Pickup.ASKED):
                     self._resend_last_rollout()
                 time.sleep(POLL_SECONDS)
                 continue
+            collect_started = time.perf_counter()
             rollout, finished = collector.collect(self._act, self.version, self.model_id, self.learner.incarnation)
-            collected = collected + 1 if rollout.version == self.collected_version else 1
-            self.collected_version = rollout.version
+            collecting += time.perf_counter() - collect_started
+            self.pacer.collected()
             self.last_rollout, self.last_rollout_unsure = (rollout.version, encode(schemas.ROLLOUT, rollout.to_body())), False
             self.rollouts.put(self.last_rollout[1])
             for episode in finished:
@@ -103,7 +103,8 @@ class ActorService:
                 node.keep_in_table(self.version, {"episode/return": episode.episode_return, "episode/score": episode.score,
                                                   "episode/length": float(episode.length)})
             steps += rollout.env_steps
-            node.publish_metrics(collector.sequence, self._metrics(finished, steps / (time.perf_counter() - started)))
+            elapsed = time.perf_counter() - started
+            node.publish_metrics(collector.sequence, self._metrics(finished, steps / elapsed, 1.0 - collecting / elapsed))
 
     def _act(self, obs: np.ndarray, action_sets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         choice, params, log_prob = self.agent.act(obs, action_sets)
@@ -132,7 +133,7 @@ class ActorService:
             if latest is None:
                 return Pickup.LEARNER_AWAY
             if latest.incarnation != previous:
-                self.version = self.collected_version = -1
+                self.version = -1
                 self.last_rollout = None
             else:
                 outcome = Pickup.RETURNED if returned else Pickup.ASKED
@@ -158,6 +159,8 @@ class ActorService:
             log.info("sent the last rollout (version %d) again: it may have been lost while the learner was away", self.version)
 
     def _adopt(self, weights: PolicyWeights) -> None:
+        if weights.version > self.version:
+            self.pacer.adopt(self.version, weights.version)
         self.adopted_at = time.monotonic()
         self.agent.load_weights(weights.tensors)
         self.version = weights.version
@@ -174,8 +177,10 @@ class ActorService:
             "image": image, "action_set": action_set, "choice": choice, "params": params,
         }))
 
-    def _metrics(self, finished: list[EpisodeSummary], steps_per_second: float) -> dict[str, float]:
-        values = {"steps_per_second": steps_per_second, "version": float(self.version), "weights_latency_ms": 1000.0 * self.latency,
+    def _metrics(self, finished: list[EpisodeSummary], steps_per_second: float, idle_fraction: float) -> dict[str, float]:
+        """`idle_fraction`: of the time since the actor first had weights, the part not spent collecting."""
+        values = {"steps_per_second": steps_per_second, "idle_fraction": idle_fraction, "version": float(self.version),
+                  "weights_latency_ms": 1000.0 * self.latency,
                   "episodes": float(len(finished)), "rollouts_resent": float(self.resent)}
         if finished:
             values["episode_return"] = float(np.mean([e.episode_return for e in finished]))
