@@ -246,6 +246,10 @@ class SupervisionConfig(Section):
     launcher then kills and restarts the service, and services stop when the launcher's token has
     been away this long. A busy machine can delay a healthy process's keep-alives past a lease;
     its session reconnects and its token comes back within seconds. A hung process's does not."""
+    pin_cores: bool = True
+    """Give the learner `learner.torch_threads` cores of its own and the other services the rest,
+    where there are more cores than that (services/launch/cores.py); False leaves placing them
+    to the operating system."""
 
 
 class RunSettings(Section):

@@ -16,7 +16,7 @@ import pytest
 import torch
 
 from actgen.ppo.learner import PPOLearner
-from actgen.ppo.reference import PLAIN, plain_optimizer
+from actgen.ppo.reference import PLAIN, plain_optimizer, plain_prepare
 from actgen.ppo.update import PREPARED_ONCE, Batch, UpdatePath, make_optimizer, ppo_terms, ppo_update
 from rl_helpers import Actor, ground_truth_table, policy_for, smoke_config
 
@@ -128,3 +128,10 @@ def test_the_learners_update_with_fused_adam_reaches_the_plain_updates_weights(t
         moved = float((plain_weights[name] - before[name]).abs().max())
         assert moved > 0, name
         assert float((weights[name] - plain_weights[name]).abs().max()) <= 0.01 * moved, name
+
+
+def test_one_hot_codes_are_prepared_to_the_same_bits_as_the_normalised_one_hot_batch(trained):
+    learner, batch = trained
+    prepared = learner.policy.prepare(batch.obs)
+    assert torch.equal(prepared, plain_prepare(learner.policy, batch.obs))
+    assert len(torch.unique(prepared)) > 2  # normalised, not raw 0 and 1

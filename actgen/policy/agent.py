@@ -31,5 +31,5 @@ class Agent:
         P is the policy's `param_width` (the env's parameters first, `ActionHead.own_params`)."""
         if self._keys is None:
             self._keys = self.policy.action_keys(self.embeddings)
-        output = self.policy(torch.as_tensor(obs, device=self.device), torch.as_tensor(action_sets, device=self.device), self._keys)
+        output = self.policy(torch.as_tensor(obs, device=self.device), torch.as_tensor(action_sets, device=self.device), self._keys, with_value=False)
         return sample_actions(output, self.rng, self.deterministic)

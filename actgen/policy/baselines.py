@@ -82,13 +82,13 @@ class PointPolicy(StateActorCritic):
 class DistancePolicy(PointPolicy):
     """Utilities -||p(s) - c_a||² of the available actions (see the module's docstring)."""
 
-    def forward_prepared(self, x: torch.Tensor, action_sets: torch.Tensor, keys: torch.Tensor) -> PolicyOutput:
+    def forward_prepared(self, x: torch.Tensor, action_sets: torch.Tensor, keys: torch.Tensor, with_value: bool = True) -> PolicyOutput:
         """Utilities of `action_sets` [B, K] (global ids indexing `keys`) in prepared states `x`."""
         state = self.actor_body(x)
         logits = -squared_distances(self.point_head(state), keys[action_sets])
         if self.head.stop_choice:
             logits = torch.cat([logits, self.stop_head(state)], dim=1)
-        return PolicyOutput(logits, self.critic_value(x, state), self.param_distribution(state))
+        return PolicyOutput(logits, self.optional_value(x, state, with_value), self.param_distribution(state))
 
 
 @dataclass
@@ -99,8 +99,8 @@ class PointOutput:
     """The half-width R of the box the point is kept in (a scalar)."""
     candidates: torch.Tensor
     """[B, K, d] the embeddings of the available actions."""
-    value: torch.Tensor
-    """[B] the critic's estimate."""
+    value: torch.Tensor | None
+    """[B] the critic's estimate (None where it was not asked for)."""
     params: Beta | None
     """The distribution of the env's continuous parameters, mapped from [0, 1] to [-1, 1]."""
     stop_logit: torch.Tensor | None
@@ -116,14 +116,14 @@ class NearestNeighbourPolicy(PointPolicy):
     def param_width(self) -> int:
         return self.head.param_dim + self.embedding_dim
 
-    def forward_prepared(self, x: torch.Tensor, action_sets: torch.Tensor, keys: torch.Tensor) -> PointOutput:
+    def forward_prepared(self, x: torch.Tensor, action_sets: torch.Tensor, keys: torch.Tensor, with_value: bool = True) -> PointOutput:
         """The point's distribution in prepared states `x`, with the sets `action_sets` [B, K] (global ids indexing `keys`)."""
         state = self.actor_body(x)
         mean, spread = self.point_head(state).chunk(2, dim=-1)
         point = Normal(mean, nn.functional.softplus(spread) + STD_FLOOR, validate_args=False)
         stop_logit = self.stop_head(state).squeeze(-1) - math.log(action_sets.shape[1]) if self.head.stop_choice else None
         box = POINT_BOX * keys.abs().max()
-        return PointOutput(point, box, keys[action_sets], self.critic_value(x, state), self.param_distribution(state), stop_logit)
+        return PointOutput(point, box, keys[action_sets], self.optional_value(x, state, with_value), self.param_distribution(state), stop_logit)
 
 
 Policy = UtilityPolicy | NearestNeighbourPolicy | DistancePolicy
@@ -152,7 +152,7 @@ def sample_point_actions(output: PointOutput, rng: np.random.Generator, determin
     mean = output.point.loc.double().cpu().numpy()
     drawn = mean if deterministic else mean + output.point.scale.double().cpu().numpy() * rng.standard_normal(mean.shape)
     stored = np.clip(drawn / float(output.box), -1.0, 1.0).astype(np.float32)
-    device = output.value.device
+    device = output.candidates.device
     choice = nearest_choice(torch.as_tensor(stored, device=device) * output.box, output.candidates).cpu().numpy()
     if output.stop_logit is not None:
         stop_probability = torch.sigmoid(output.stop_logit.double()).cpu().numpy()

@@ -95,8 +95,8 @@ class ImageEncoder(nn.Module):
 class PolicyOutput:
     logits: torch.Tensor
     """[B, K] utilities of the available actions (plus one stop logit where the env has one)."""
-    value: torch.Tensor
-    """[B] the critic's estimate."""
+    value: torch.Tensor | None
+    """[B] the critic's estimate (None where it was not asked for: acting needs none)."""
     params: Beta | None
     """The distribution of the continuous parameters, mapped from [0, 1] to [-1, 1]."""
     params_given_choice: Callable[[torch.Tensor], Beta] | None = None
@@ -176,9 +176,25 @@ class StateActorCritic(nn.Module):
         actions' embeddings after them; raw images)."""
         if self.image:
             return obs
+        if self.onehot_codes:
+            return self.prepare_onehot(obs)
         features = self.features(obs)
         x = self.obs_norm(features) if self.normalize_observations else features.float()
         return torch.cat([x, self.observed_action_vectors(obs)], dim=1) if self.observed_actions else x
+
+    def prepare_onehot(self, obs: torch.Tensor) -> torch.Tensor:
+        """`prepare` of integer codes: each one-hot feature is 0 or 1, so its normalised value is one
+        of two, computed once per call for every feature: every feature takes its cold value, and
+        each code's feature its hot one (the same bits as normalising the whole one-hot batch,
+        without its float64 passes over [B, F])."""
+        codes = obs.reshape(obs.shape[0], -1).long()
+        hot = codes + self.onehot_codes * torch.arange(codes.shape[1], device=obs.device)
+        features = codes.shape[1] * self.onehot_codes
+        if self.normalize_observations:
+            cold, warm = self.obs_norm(torch.stack([torch.zeros(features, device=obs.device), torch.ones(features, device=obs.device)]))
+        else:
+            cold, warm = torch.zeros(features, device=obs.device), torch.ones(features, device=obs.device)
+        return cold.expand(len(codes), features).clone().scatter_(1, hot, warm[hot])
 
     def observed_action_vectors(self, obs: torch.Tensor) -> torch.Tensor:
         """The embeddings of the actions named by the last `observed_actions` entries of `obs`,
@@ -201,14 +217,19 @@ class StateActorCritic(nn.Module):
     def value(self, obs: torch.Tensor) -> torch.Tensor:
         return self.critic_value(self.prepare(obs))
 
-    def forward(self, obs: torch.Tensor, action_sets: torch.Tensor, keys: torch.Tensor):
-        """The policy's output for the sets `action_sets` [B, K] (global ids indexing `keys`) in states `obs` [B, ...]."""
-        return self.forward_prepared(self.prepare(obs), action_sets, keys)
+    def forward(self, obs: torch.Tensor, action_sets: torch.Tensor, keys: torch.Tensor, with_value: bool = True):
+        """The policy's output for the sets `action_sets` [B, K] (global ids indexing `keys`) in
+        states `obs` [B, ...]; without the critic's value unless `with_value`."""
+        return self.forward_prepared(self.prepare(obs), action_sets, keys, with_value)
 
-    def forward_prepared(self, x: torch.Tensor, action_sets: torch.Tensor, keys: torch.Tensor):
+    def forward_prepared(self, x: torch.Tensor, action_sets: torch.Tensor, keys: torch.Tensor, with_value: bool = True):
         """`forward` of observations already `prepare`d, which depends on no weight: the PPO update
         prepares its whole batch once, not once per minibatch and epoch."""
         raise NotImplementedError
+
+    def optional_value(self, x: torch.Tensor, state: torch.Tensor, with_value: bool) -> torch.Tensor | None:
+        """The critic's estimate of prepared observations `x` (actor encoding `state`) if `with_value`, else None."""
+        return self.critic_value(x, state) if with_value else None
 
 
 class UtilityPolicy(StateActorCritic):
@@ -239,11 +260,11 @@ class UtilityPolicy(StateActorCritic):
         keys = self.utility_action(self.action_projection(embeddings))
         return torch.cat([keys, self.param_tool(embeddings)], dim=1) if self.params_given_choice else keys
 
-    def forward_prepared(self, x: torch.Tensor, action_sets: torch.Tensor, keys: torch.Tensor) -> PolicyOutput:
+    def forward_prepared(self, x: torch.Tensor, action_sets: torch.Tensor, keys: torch.Tensor, with_value: bool = True) -> PolicyOutput:
         """Utilities of `action_sets` [B, K] (global ids indexing `keys`) in prepared states `x`."""
         state = self.actor_body(x)
         if not self.params_given_choice:
-            return self.outputs(x, state, self.utility_out(utility_hidden(self.utility_state(state), keys, action_sets)).squeeze(-1))
+            return self.outputs(x, state, self.utility_out(utility_hidden(self.utility_state(state), keys, action_sets)).squeeze(-1), with_value)
         utility_keys, tool_features = keys.chunk(2, dim=1)
         utilities = self.utility_out(utility_hidden(self.utility_state(state), utility_keys, action_sets)).squeeze(-1)
 
@@ -251,14 +272,14 @@ class UtilityPolicy(StateActorCritic):
             chosen = action_sets.gather(1, choice.view(-1, 1)).squeeze(1)
             return self.param_distribution(torch.cat([state, tool_features[chosen]], dim=1))
 
-        return PolicyOutput(utilities, self.critic_value(x, state), None, params_given)
+        return PolicyOutput(utilities, self.optional_value(x, state, with_value), None, params_given)
 
-    def outputs(self, x: torch.Tensor, state: torch.Tensor, utilities: torch.Tensor) -> PolicyOutput:
+    def outputs(self, x: torch.Tensor, state: torch.Tensor, utilities: torch.Tensor, with_value: bool = True) -> PolicyOutput:
         """The outputs for prepared observations `x` [B, ...], their encoding `state` [B, hidden]
-        and the set's utilities [B, K]: the stop logit appended, the critic's value, the parameters'
-        distribution."""
+        and the set's utilities [B, K]: the stop logit appended, the critic's value (if
+        `with_value`), the parameters' distribution."""
         logits = torch.cat([utilities, self.stop_head(state)], dim=1) if self.head.stop_choice else utilities
-        return PolicyOutput(logits, self.critic_value(x, state), self.param_distribution(state))
+        return PolicyOutput(logits, self.optional_value(x, state, with_value), self.param_distribution(state))
 
 
 class RowLookup(torch.autograd.Function):
@@ -334,13 +355,20 @@ def sample_actions(output: PolicyOutput, rng: np.random.Generator, deterministic
         draws = rng.random((len(probabilities), 1)) * cumulative[:, -1:]
         choice = np.minimum((cumulative < draws).sum(axis=1), probabilities.shape[1] - 1)
     choice_t = torch.as_tensor(choice, device=output.logits.device)
-    log_prob = Categorical(logits=output.logits, validate_args=False).log_prob(choice_t)
+    log_prob = choice_log_prob(output.logits, choice_t)
     distribution = output.param_distribution(choice_t)
     if distribution is None:
         return choice.astype(np.int64), np.zeros((len(choice), 0), dtype=np.float32), log_prob.cpu().numpy().astype(np.float32)
     params = sample_params(distribution, rng, deterministic)
     log_prob = log_prob + params_log_prob(distribution, torch.as_tensor(params, device=output.logits.device))
     return choice.astype(np.int64), params, log_prob.cpu().numpy().astype(np.float32)
+
+
+def choice_log_prob(logits: torch.Tensor, choice: torch.Tensor) -> torch.Tensor:
+    """Categorical(logits=logits).log_prob(choice), to the same bits (the logits normalised by
+    their logsumexp, then the choice's picked), without building the distribution's object."""
+    normalised = logits - logits.logsumexp(dim=-1, keepdim=True)
+    return normalised.gather(-1, choice.long().unsqueeze(-1)).squeeze(-1)
 
 
 def sample_params(distribution: Beta, rng: np.random.Generator, deterministic: bool = False) -> np.ndarray:

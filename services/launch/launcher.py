@@ -33,6 +33,7 @@ from services.actor.service import ActorService
 from services.common import Service, service_node
 from services.embedder.service import EmbedderService
 from services.evaluator.service import EvaluatorService
+from services.launch.cores import available_cores, core_plan, pin
 from services.launch.progress import RunProgress, Training
 from services.launch.stopping import end_leftovers_of_killed_launcher, interrupts_kill, launcher_environment
 from services.launch.supervise import RunFailed, ServiceProcess, Supervisor, describe_exit, log_tail
@@ -199,6 +200,9 @@ class ProcessRunner:
         self.endpoint = endpoint
         self.node = node
         run_dir.logs_dir.mkdir(exist_ok=True)
+        self.cores = core_plan(available_cores(), run.learner.torch_threads) if run.supervision.pin_cores else None
+        if self.cores is not None:
+            say(f"cores: {self.cores.describe()}")
         self.observers: list[ServiceProcess] = []
         self.supervisor = Supervisor(run.supervision, node, self._spawn, say)
 
@@ -235,6 +239,8 @@ class ProcessRunner:
         command = [sys.executable, "-m", f"services.{name}", "--run", str(self.run_dir), "--instance", instance, "--connect", self.endpoint]
         with open(log, "ab") as stream:
             process = subprocess.Popen(command, stdout=stream, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=launcher_environment())
+        if self.cores is not None:
+            pin(process.pid, self.cores.cores_of(name))
         return ServiceProcess(name, instance, process, log)
 
     @staticmethod
