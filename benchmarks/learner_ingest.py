@@ -3,7 +3,10 @@ PPO update consumes, and what one actor produces, for one env's preset, measured
 
 Over loopback, a router (with the run's transport limit) and `--senders` synthetic actors, each a
 process publishing one valid rollout of the preset's shape (collected by a real actor's policy)
-as fast as the bus takes it, reliably as actors do. One receiver process takes them in as the
+as fast as the bus takes it, reliably as actors do. With `--across-namespaces` (root and
+iproute2), the router, the receiver and each sender run in network namespaces of their own that
+stand in for hosts, as in the multi-host test (tests/hosts.py): every message crosses two veth
+links and a bridge, through the router's address on the bridge. One receiver process takes them in as the
 learner does: its inbox and the same checks (`Context`: shapes, dtypes, set size, training
 actions; versions are not checked, the copies are all of one version). Printed:
 - the actor's own env steps/s (its vector env and its policy's inference, one thread);
@@ -15,13 +18,18 @@ actions; versions are not checked, the copies are all of one version). Printed:
     python benchmarks/learner_ingest.py --env gridworld
     python benchmarks/learner_ingest.py --env recommender --senders 1 2 4 --seconds 8
     python benchmarks/learner_ingest.py --env create --set create.observation=state
+    python benchmarks/learner_ingest.py --env gridworld --across-namespaces
 """
 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import multiprocessing
+import sys
 import time
+from contextlib import ExitStack
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -41,6 +49,9 @@ from actgen.ppo.learner import PPOLearner
 from actgen.ppo.rollout import Rollout, RolloutCollector
 from services.launch.launcher import free_loopback_port, router_bus
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from hosts import Hosts, namespaces, netns_unavailable  # noqa: E402  (the multi-host tests' namespaces)
+
 RUN_ID = "ingest"
 SETTLE_SECONDS = 1.0
 """For the receiver's subscription to reach the router."""
@@ -48,6 +59,10 @@ ACTOR_ROLLOUTS = 3
 """Rollouts collected to time the actor."""
 UPDATES = 3
 """PPO updates timed."""
+CLONE_NEWNET = 0x40000000
+"""setns(2)'s flag for a network namespace."""
+ROUTER_PORT = 7447
+USAGE_ERROR = 2
 
 
 def random_table(run: RunConfig) -> EmbeddingTable:
@@ -97,13 +112,25 @@ def learner_context(run: RunConfig, table: EmbeddingTable) -> Context:
                    param_dim=make_policy(run, spec, table.dim).param_width)
 
 
-def route(bus: BusConfig, ready, done) -> None:
+def enter_namespace(name: str | None) -> None:
+    """Move this process into the network namespace `name`, as `ip netns exec` does (None: stay)."""
+    if name is None:
+        return
+    libc = ctypes.CDLL(None, use_errno=True)
+    with open(f"/run/netns/{name}") as handle:
+        if libc.setns(handle.fileno(), CLONE_NEWNET) != 0:
+            raise OSError(ctypes.get_errno(), f"setns into network namespace {name}")
+
+
+def route(bus: BusConfig, namespace: str | None, ready, done) -> None:
+    enter_namespace(namespace)
     with open_session(bus):
         ready.put("router")
         done.wait()
 
 
-def send(bus: BusConfig, actor: str, payload: bytes, seconds: float, ready, go, sent) -> None:
+def send(bus: BusConfig, namespace: str | None, actor: str, payload: bytes, seconds: float, ready, go, sent) -> None:
+    enter_namespace(namespace)
     torch.set_num_threads(1)
     with open_session(bus) as session:
         node = Node(session, RUN_ID, "actor", actor)
@@ -118,8 +145,9 @@ def send(bus: BusConfig, actor: str, payload: bytes, seconds: float, ready, go, 
         node.close()
 
 
-def receive(bus: BusConfig, context: Context, seconds: float, ready, go, taken) -> None:
+def receive(bus: BusConfig, namespace: str | None, context: Context, seconds: float, ready, go, taken) -> None:
     """Counts the rollouts decoded and validated in the `seconds` after `go`."""
+    enter_namespace(namespace)
     torch.set_num_threads(1)
     with open_session(bus) as session:
         node = Node(session, RUN_ID, "learner", "0")
@@ -137,18 +165,24 @@ def receive(bus: BusConfig, context: Context, seconds: float, ready, go, taken) 
         node.close()
 
 
-def ingest(run: RunConfig, payload: bytes, context: Context, senders: int, seconds: float) -> tuple[int, int, dict]:
-    """(rollouts sent, rollouts taken in and validated, rejections) with `senders` synthetic actors."""
+def ingest(run: RunConfig, payload: bytes, context: Context, senders: int, seconds: float, hosts: Hosts | None) -> tuple[int, int, dict]:
+    """(rollouts sent, rollouts taken in and validated, rejections) with `senders` synthetic
+    actors, over loopback or, given `hosts`, each process on a host of its own."""
     spawn = multiprocessing.get_context("spawn")
-    endpoint = f"tcp/127.0.0.1:{free_loopback_port()}"
+    endpoint = f"tcp/{hosts.address['router']}:{ROUTER_PORT}" if hosts else f"tcp/127.0.0.1:{free_loopback_port()}"
     client = bus_for(run).model_copy(update={"mode": "client", "connect": [endpoint], "listen": []})
     ready, sent, taken = spawn.Queue(), spawn.Queue(), spawn.Queue()
     go, done = spawn.Event(), spawn.Event()
-    router = spawn.Process(target=route, args=(router_bus(endpoint, run), ready, done))
+
+    def host(role: str) -> str | None:
+        return hosts.namespace[role] if hosts else None
+
+    router = spawn.Process(target=route, args=(router_bus(endpoint, run), host("router"), ready, done))
     router.start()
     ready.get()
-    receiver = spawn.Process(target=receive, args=(client, context, seconds, ready, go, taken))
-    actors = [spawn.Process(target=send, args=(client, f"actor-{index}", payload, seconds, ready, go, sent)) for index in range(senders)]
+    receiver = spawn.Process(target=receive, args=(client, host("learner"), context, seconds, ready, go, taken))
+    actors = [spawn.Process(target=send, args=(client, host(f"actor-{index}"), f"actor-{index}", payload, seconds, ready, go, sent))
+              for index in range(senders)]
     for process in (receiver, *actors):
         process.start()
     for _ in (receiver, *actors):
@@ -168,6 +202,17 @@ def say(line: str) -> None:
     print(line, flush=True)
 
 
+def measure_bus(run: RunConfig, payload: bytes, context: Context, steps: int, actor_rate: float, counts: list[int], seconds: float,
+                hosts: Hosts | None) -> None:
+    """One line for each number of senders: what the receiver took in and validated, and how many actors that feeds."""
+    for senders in counts:
+        published, accepted, rejections = ingest(run, payload, context, senders, seconds, hosts)
+        rate = accepted / seconds
+        say(f"  {senders} sender(s): {published / seconds:7.1f} rollouts/s published, {rate:7.1f} taken in and validated "
+              f"({rate * steps:,.0f} env steps/s, {rate * len(payload) / 2**20:,.1f} MiB/s) -> feeds {rate * steps / actor_rate:.1f} such actors"
+              + (f"; rejected {rejections}" if rejections else ""))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--env", default="gridworld")
@@ -175,7 +220,11 @@ def main() -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a config override, as deploy/local.sh takes")
     parser.add_argument("--senders", type=int, nargs="+", default=[1, 2, 4])
     parser.add_argument("--seconds", type=float, default=6.0, help="how long each measurement of the bus lasts")
+    parser.add_argument("--across-namespaces", action="store_true", help="router, receiver and senders each on a host of its own (root)")
     args = parser.parse_args()
+    if args.across_namespaces and (why := netns_unavailable()):
+        print(f"learner_ingest: --across-namespaces {why}", file=sys.stderr)
+        sys.exit(USAGE_ERROR)
     torch.set_num_threads(1)
     run = load_config(args.env, args.preset, args.set)
     table = random_table(run)
@@ -189,13 +238,12 @@ def main() -> None:
     say(f"  the PPO update (1 thread, {run.ppo.epochs} epochs): {update_rate:,.0f} env steps/s "
           f"-> feeds {update_rate / actor_rate:.1f} such actors")
     context = learner_context(run, table)
-    for senders in args.senders:
-        published, accepted, rejections = ingest(run, payload, context, senders, args.seconds)
-        rate = accepted / args.seconds
-        say(f"  {senders} sender(s): {published / args.seconds:7.1f} rollouts/s published, {rate:7.1f} taken in and validated "
-              f"({rate * steps:,.0f} env steps/s, {rate * len(payload) / 2**20:,.1f} MiB/s) -> feeds {rate * steps / actor_rate:.1f} such actors"
-              + (f"; rejected {rejections}" if rejections else ""))
-
+    with ExitStack() as stack:
+        hosts = None
+        if args.across_namespaces:
+            hosts = stack.enter_context(namespaces(("router", "learner", *(f"actor-{index}" for index in range(max(args.senders))))))
+            say(f"  across network namespaces: router at {hosts.address['router']}, receiver and each sender on a host of its own")
+        measure_bus(run, payload, context, steps, actor_rate, args.senders, args.seconds, hosts)
 
 if __name__ == "__main__":
     main()
