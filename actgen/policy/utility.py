@@ -311,7 +311,7 @@ def utility_hidden(state_part: torch.Tensor, keys: torch.Tensor, action_sets: to
     added to and rectified in place, where torch.relu(state_part.unsqueeze(1) + keys[action_sets])
     makes three, and backs the gather up through index_put, which on more than one thread sums in
     no fixed order. The values and gradients are the same to float tolerance, bit for bit on one
-    thread, in about half of its time (docs/gridworld.md).
+    thread (tests/test_update_equivalence.py); docs/gridworld.md, "Time to score", has the times.
     """
     return RowLookup.apply(keys, action_sets).add_(state_part.unsqueeze(1)).relu_()
 
