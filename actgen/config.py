@@ -246,10 +246,12 @@ class SupervisionConfig(Section):
     launcher then kills and restarts the service, and services stop when the launcher's token has
     been away this long. A busy machine can delay a healthy process's keep-alives past a lease;
     its session reconnects and its token comes back within seconds. A hung process's does not."""
-    pin_cores: bool = True
+    pin_cores: bool = False
     """Give the learner `learner.torch_threads` cores of its own and the other services the rest,
-    where there are more cores than that (services/launch/cores.py); False leaves placing them
-    to the operating system."""
+    where there are more cores than that (services/launch/cores.py). It helps only where the
+    learner's update is what a run waits for (the grid world's `local` preset turns it on); where
+    the actors' envs are (stacking, CREATE) it halves what they get on 2 cores while the
+    learner's core idles, so by default the operating system places them."""
 
 
 class RunSettings(Section):
