@@ -25,8 +25,11 @@ from actgen.runs import RunDir
 
 ACTORS = ("actor-0", "actor-1")
 # One rollout per actor and version: an update takes two rollouts, so each version waits for both
-# actors, and a slow-starting actor-1 still has every topic of its own in this short run.
-SMOKE = ["--preset", "smoke", "--quiet", "--set", "embedding.method=ground_truth", "--set", "ppo.total_env_steps=1024",
+# actors, and a slow-starting actor-1 still has every topic of its own in this short run. Four
+# updates, not one: with the faster learner, a one-update run once ended with no embedder metrics
+# recorded (a clean-clone run, 2026-12-18; the embedder publishes them every 2 s, and its first
+# may go out before the recorder's subscription reaches its session; not confirmed).
+SMOKE = ["--preset", "smoke", "--quiet", "--set", "embedding.method=ground_truth", "--set", "ppo.total_env_steps=4096",
          "--set", "actor.rollouts_ahead=1", "--set", "evaluator.val_episodes=16", "--set", "evaluator.final_episodes=16",
          "--set", "actor.frame_every=16", "--set", "record.spawn_viewer=false"]
 RERUN = str(Path(sys.executable).with_name("rerun"))
