@@ -1,9 +1,10 @@
-"""Which cores each service process may run on.
+"""Which cores each service process may run on, with `supervision.pin_cores`.
 
-The learner's update is the step of a run everything else waits for, so where there are more
-cores than its threads it gets cores of its own and every other service shares the rest: three
-busy processes on two cores would otherwise each get two thirds of one, and the update would run
-that much slower. The embedder is left on every core, as it works before the others start.
+Where the learner's update is the step a run waits for (the grid world's `local` preset), and
+there are more cores than its threads, it gets cores of its own and every other service shares
+the rest: three busy processes on two cores would otherwise each get two thirds of one, the update
+included. Where the actors' envs are the bound (stacking, CREATE) this would halve what they get,
+so it is off by default. The embedder is left on every core, as it works before the others start.
 """
 
 from __future__ import annotations
