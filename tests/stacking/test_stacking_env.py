@@ -13,6 +13,7 @@ from actgen.envs.action_sets import FixedSet, UniformSets
 from actgen.envs.stacking.env import (
     CYLINDER_IDS,
     DEFAULT_SET_SIZE,
+    NO_SHAPE,
     SCENE_SLOTS,
     STATE_FEATURES,
     StackingEnv,
@@ -114,18 +115,51 @@ def test_image_observations_are_stacked_upright_grayscale_frames():
     assert changed_columns.mean() < 84 / 2
 
 
-def test_state_observations_hold_the_pose_of_every_slot():
+def state_parts(env: StackingEnv, obs: np.ndarray) -> tuple[np.ndarray, float, np.ndarray]:
+    """A state observation as (slots [2 + max_drops, STATE_FEATURES], fraction of steps, ids)."""
+    slots = obs[: (SCENE_SLOTS + env.max_drops) * STATE_FEATURES].reshape(SCENE_SLOTS + env.max_drops, STATE_FEATURES)
+    return slots, float(obs[len(slots.ravel())]), obs[len(slots.ravel()) + 1 :]
+
+
+def test_state_observations_describe_the_tower_by_poses_and_ids_in_drop_order():
     env = StackingEnv(observation="state")
-    obs, _ = env.reset(seed=5, options={"action_set": cube_set(SMALL_CUBE)})
-    slots = obs[:-1].reshape(SCENE_SLOTS + env.set_size, STATE_FEATURES)
-    np.testing.assert_array_equal(slots[:, 0], [1, 1] + [0] * env.set_size)
-    assert np.all(slots[SCENE_SLOTS:, 1:] == 0) and obs[-1] == 0
-    obs, *_ = env.step(action(0, 0.5))
-    slots = obs[:-1].reshape(SCENE_SLOTS + env.set_size, STATE_FEATURES)
-    assert slots[SCENE_SLOTS, 0] == 1
-    np.testing.assert_allclose(slots[SCENE_SLOTS, 1:4], env.tower.centres()[SCENE_SLOTS] - [0, 0, TABLE_TOP_Z], atol=1e-6)
-    assert obs[-1] == pytest.approx(1 / env.max_drops)
+    shapes = cube_set(SMALL_CUBE)
+    obs, _ = env.reset(seed=5, options={"action_set": shapes})
+    slots, used, ids = state_parts(env, obs)
+    np.testing.assert_array_equal(slots[:, 0], [1, 1] + [0] * env.max_drops)
+    assert np.all(slots[SCENE_SLOTS:] == 0) and used == 0 and np.all(ids == NO_SHAPE)
+    for index, x in ((3, 0.5), (0, -0.5), (3, 0.0)):  # the last repeats a drop: nothing new on the tower
+        obs, *_ = env.step(action(index, x))
+    slots, used, ids = state_parts(env, obs)
+    model_slots = [0, 1, SCENE_SLOTS + 3, SCENE_SLOTS + 0]
+    np.testing.assert_array_equal(slots[:, 0], [1] * 4 + [0] * (env.max_drops - 2))
+    np.testing.assert_allclose(slots[:4, 1:4], env.tower.centres()[model_slots] - [0, 0, TABLE_TOP_Z], atol=1e-6)
+    np.testing.assert_allclose(slots[:4, 4:], env.tower.orientations()[model_slots], atol=1e-6)
+    assert np.all(slots[4:] == 0) and used == pytest.approx(3 / env.max_drops)
+    np.testing.assert_array_equal(ids, [shapes[3], shapes[0]] + [NO_SHAPE] * (env.max_drops - 2))
     assert env.observation_space.contains(obs)
+
+
+def test_state_observations_hold_nothing_of_the_shapes_not_dropped():
+    # two sets that share only the shape dropped give the same observations to the bit (the test
+    # above shows that what there is of the dropped shapes is their poses and ids, nothing else)
+    env = StackingEnv(observation="state")
+    first = cube_set(SMALL_CUBE)
+    second = np.array([SMALL_CUBE, *[i for i in range(NUM_SHAPES - 1, -1, -1) if i not in first][: DEFAULT_SET_SIZE - 1]])
+    observations = []
+    for shapes in (first, second):
+        env.reset(seed=5, options={"action_set": shapes})
+        obs, *_ = env.step(action(0, 0.2))
+        observations.append(obs)
+    np.testing.assert_array_equal(observations[0], observations[1])
+    assert state_parts(env, observations[0])[2][0] == SMALL_CUBE
+
+
+def test_the_suite_asks_the_policy_to_embed_the_dropped_shapes_of_state_observations():
+    suite = get_suite("stacking")
+    state = load_config("stacking", "smoke", ["stacking.observation=state"])
+    assert suite.spec(state).observed_actions == state.stacking.max_drops
+    assert suite.spec(load_config("stacking", "smoke", ["stacking.observation=image"])).observed_actions == 0
 
 
 def test_reset_is_reproducible_and_draws_the_set_from_the_sampler():

@@ -13,6 +13,11 @@ the task's budget, not a time limit: the reward is paid when they are spent, so 
 
 The action is `{"index": Discrete(K + 1), "x": Box(-1, 1, (1,))}`: index K (one past the set)
 stops; x is the drop position in metres, the original's units.
+
+The state observation (`observation="state"`, for CPU-sized training) describes the tower, never a
+shape's parameters: the pose of each cylinder and of each dropped shape, oldest drop first, and
+last the ids of the dropped shapes, by which the policy describes each with the same embedding it
+chooses shapes by (`EnvSpec.observed_actions`).
 """
 
 from __future__ import annotations
@@ -44,7 +49,9 @@ MEAN_WEIGHT, MAX_WEIGHT = 0.5, 0.5
 GRAY_WEIGHTS = np.array([0.299, 0.587, 0.114])
 """ITU-R BT.601 luma, as OpenCV's RGB-to-gray that the original's `wrap_deepmind` used."""
 STATE_FEATURES = 8
-"""Per slot of the state observation: dropped (0/1), centre x, y, height above the table, quaternion w, x, y, z."""
+"""Per slot of the state observation: used (0/1), centre x, y, height above the table, quaternion w, x, y, z."""
+NO_SHAPE = -1
+"""The id of a drop slot of the state observation that no shape has filled yet."""
 STATE_POSITION_BOUND = 10.0
 """Positions in the state are clipped to +-10 m (only a shape rolling away on the floor gets that far)."""
 
@@ -70,18 +77,19 @@ def grayscale(rgb: np.ndarray) -> np.ndarray:
     return np.rint(rgb @ GRAY_WEIGHTS).astype(np.uint8)
 
 
-def observation_space(observation: str, frame_stack: int, image_size: int, set_size: int) -> gym.spaces.Box:
+def observation_space(observation: str, frame_stack: int, image_size: int, max_drops: int) -> gym.spaces.Box:
     """The observation space of a `StackingEnv` with these settings."""
     if observation == "image":
         return gym.spaces.Box(0, 255, (frame_stack, image_size, image_size), dtype=np.uint8)
-    return _state_space(SCENE_SLOTS + set_size)
+    return _state_space(max_drops)
 
 
-def _state_space(slots: int) -> gym.spaces.Box:
+def _state_space(max_drops: int) -> gym.spaces.Box:
+    slots = SCENE_SLOTS + max_drops
     per_slot_low = [0.0, *[-STATE_POSITION_BOUND] * 3, *[-1.0] * 4]
     per_slot_high = [1.0, *[STATE_POSITION_BOUND] * 3, *[1.0] * 4]
-    low = np.array(per_slot_low * slots + [0.0], dtype=np.float32)
-    high = np.array(per_slot_high * slots + [1.0], dtype=np.float32)
+    low = np.array(per_slot_low * slots + [0.0] + [NO_SHAPE] * max_drops, dtype=np.float32)
+    high = np.array(per_slot_high * slots + [1.0] + [NUM_SHAPES - 1] * max_drops, dtype=np.float32)
     return gym.spaces.Box(low, high, dtype=np.float32)
 
 
@@ -91,8 +99,10 @@ class StackingEnv(gym.Env):
     By default each episode's set is 20 shapes drawn uniformly from all 810 (the suite passes a
     sampler over a split's shapes instead); `reset(options={"action_set": ids})` sets it for one
     episode. `observation="image"` gives uint8 [frame_stack, image_size, image_size] grayscale
-    frames of the fixed camera, the newest last; `"state"` gives float32 poses of every slot
-    (the two cylinders, then the set, `STATE_FEATURES` each) and the fraction of steps used.
+    frames of the fixed camera, the newest last; `"state"` gives float32 [(2 + max_drops) x
+    STATE_FEATURES + 1 + max_drops]: the poses of the two cylinders and of the dropped shapes in
+    the order they were dropped (zeros for drops still to come), the fraction of steps used, and
+    the dropped shapes' ids in the same order (NO_SHAPE for drops still to come).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 2}
@@ -124,12 +134,14 @@ class StackingEnv(gym.Env):
         self.action_space = gym.spaces.Dict(
             {"index": gym.spaces.Discrete(self.set_size + 1), "x": gym.spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)}
         )
-        self.observation_space = observation_space(observation, frame_stack, image_size, self.set_size)
+        self.observation_space = observation_space(observation, frame_stack, image_size, max_drops)
         self._observer: SceneRenderer | None = None
         self._viewer: SceneRenderer | None = None
         self._camera = None
         self.tower: Tower | None = None
         self.action_set = np.zeros(self.set_size, dtype=np.int64)
+        self.dropped_slots: list[int] = []
+        """Model slots of the shapes dropped this episode, in the order they were dropped."""
         self.frames = np.zeros((frame_stack, image_size, image_size), dtype=np.uint8)
         self.steps = 0
         self.repeats = 0
@@ -149,6 +161,7 @@ class StackingEnv(gym.Env):
         self._camera = fixed_camera(self.tower.model, FIXED_CAMERA)
         self.steps = 0
         self.repeats = 0
+        self.dropped_slots = []
         for renderer in (self._observer, self._viewer):
             if renderer is not None:
                 renderer.use_model(self.tower.model)
@@ -167,6 +180,7 @@ class StackingEnv(gym.Env):
                 self.repeats += 1
             else:
                 self.tower.place(slot, float(np.clip(np.asarray(action["x"]).reshape(-1)[0], -1.0, 1.0)))
+                self.dropped_slots.append(slot)
         # The original settles after every step, a stop or a repeat too (the tower may still be moving).
         self.tower.settle()
         self.steps += 1
@@ -217,12 +231,15 @@ class StackingEnv(gym.Env):
         if self.observation_kind == "image":
             return self.frames.copy()
         tower = self.tower
-        slots = np.zeros((tower.num_slots, STATE_FEATURES), dtype=np.float32)
-        slots[:, 0] = tower.dropped
-        slots[:, 1:4] = np.clip(tower.centres() - [0.0, 0.0, TABLE_TOP_Z], -STATE_POSITION_BOUND, STATE_POSITION_BOUND)
-        slots[:, 4:8] = tower.orientations()
-        slots[~tower.dropped, 1:] = 0.0
-        return np.append(slots.ravel(), np.float32(self.steps / self.max_drops))
+        shown = [*range(SCENE_SLOTS), *self.dropped_slots]
+        slots = np.zeros((SCENE_SLOTS + self.max_drops, STATE_FEATURES), dtype=np.float32)
+        slots[: len(shown), 0] = 1.0
+        centres = tower.centres()[shown] - [0.0, 0.0, TABLE_TOP_Z]
+        slots[: len(shown), 1:4] = np.clip(centres, -STATE_POSITION_BOUND, STATE_POSITION_BOUND)
+        slots[: len(shown), 4:8] = tower.orientations()[shown]
+        ids = np.full(self.max_drops, NO_SHAPE, dtype=np.float32)
+        ids[: len(self.dropped_slots)] = self.action_set[np.asarray(self.dropped_slots, dtype=np.int64) - SCENE_SLOTS]
+        return np.concatenate([slots.ravel(), [np.float32(self.steps / self.max_drops)], ids])
 
     def _info(self) -> dict[str, Any]:
         return {"action_set": self.action_set.copy(), "drops": int(self.tower.dropped[SCENE_SLOTS:].sum()), "repeats": self.repeats}

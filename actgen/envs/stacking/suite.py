@@ -81,7 +81,10 @@ class StackingSuite(EnvSuite):
 
     def observation_space(self, run: RunConfig) -> gym.spaces.Box:
         config = run.stacking
-        return observation_space(config.observation, config.frame_stack, config.image_size, run.sampling.set_size)
+        return observation_space(config.observation, config.frame_stack, config.image_size, config.max_drops)
+
+    def observed_actions(self, run: RunConfig) -> int:
+        return run.stacking.max_drops if run.stacking.observation == "state" else 0
 
     def splits(self, run: RunConfig) -> Splits:
         if run.stacking.split == "original":

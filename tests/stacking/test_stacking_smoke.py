@@ -1,0 +1,72 @@
+"""Stacking's smoke preset end to end over real processes (`deploy/local.sh`, as the grid world's in
+tests/test_services.py): the shapes' pictures, the picture HVAE, learner, two actors and the
+evaluator on a loopback bus; heights for the three splits, and towers really built of training
+shapes that the state then named."""
+
+from __future__ import annotations
+
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from actgen.config import load_config
+from actgen.envs.stacking.env import SCENE_SLOTS, STATE_FEATURES
+from actgen.envs.suite import get_suite
+from actgen.ppo.rollout import Rollout
+from actgen.record.reader import read_messages, recording_files
+from actgen.runs import RunDir
+
+ROOT = Path(__file__).resolve().parents[2]
+RUN_TIMEOUT_SECONDS = 900
+"""A run that has not finished by then is stuck (the smoke preset takes about a minute alone on
+2 cores, several when other work shares them)."""
+SPLITS = {"train", "val", "test"}
+RESTING_TOLERANCE = 0.05
+"""Metres: a shape's centre may sink this far below the table top (contacts are soft), no further."""
+
+pytestmark = pytest.mark.timeout(RUN_TIMEOUT_SECONDS + 60)
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory) -> Path:
+    run_dir = tmp_path_factory.mktemp("stacking") / "stacking-smoke"
+    done = subprocess.run([str(ROOT / "deploy" / "local.sh"), "--env", "stacking", "--preset", "smoke", "--run", str(run_dir), "--quiet"],
+                          capture_output=True, text=True, timeout=RUN_TIMEOUT_SECONDS)
+    logs = "\n".join(f"--- {log.name}\n{log.read_text()[-3000:]}" for log in sorted(RunDir(run_dir).logs_dir.glob("*.log")))
+    assert done.returncode == 0, f"the run failed:\n{done.stdout}\n{done.stderr}\n{logs}"
+    return run_dir
+
+
+def recorded_observations(run_dir: Path) -> np.ndarray:
+    messages = read_messages(recording_files([RunDir(run_dir).record_dir()]))
+    rollouts = [Rollout.from_body(message.body()) for message in messages if message.topic.startswith("rollouts/")]
+    assert rollouts
+    return np.concatenate([rollout.obs.reshape(-1, rollout.obs.shape[-1]) for rollout in rollouts])
+
+
+def test_the_smoke_run_scores_heights_on_train_validation_and_test(smoke):
+    results, config = RunDir(smoke).read_results(), load_config("stacking", "smoke")
+    assert (results["env"], results["method"], results["metric"]) == ("stacking", "hvae-utility", "height")
+    assert set(results["score"]) == SPLITS
+    assert results["episodes"] == {split: config.evaluator.final_episodes for split in SPLITS}
+    assert all(0.0 < results["ci95_low"][s] <= results["score"][s] <= results["ci95_high"][s] for s in SPLITS)
+    assert results["env_steps"] >= config.ppo.total_env_steps
+
+
+def test_the_smoke_runs_actors_built_towers_of_training_shapes_that_the_state_named(smoke):
+    config = load_config("stacking", "smoke")
+    drops = config.stacking.max_drops
+    obs = recorded_observations(smoke)
+    slots = obs[:, : (SCENE_SLOTS + drops) * STATE_FEATURES].reshape(len(obs), SCENE_SLOTS + drops, STATE_FEATURES)
+    ids = obs[:, -drops:]
+    dropped = slots[:, SCENE_SLOTS:, 0] == 1.0
+    np.testing.assert_array_equal(dropped, ids >= 0)  # a drop slot is used exactly where it names a shape
+    assert dropped.any(), "no shape was dropped"
+    assert set(ids[dropped].astype(np.int64).tolist()) <= set(get_suite("stacking").splits(config).train.tolist())
+    heights = slots[:, SCENE_SLOTS:, 3][dropped]
+    assert heights.min() > -RESTING_TOLERANCE  # every dropped shape rests on the table or on the tower
+    cylinder_tops = 2 * slots[:, :SCENE_SLOTS, 3].max(axis=1, keepdims=True)
+    on_the_cylinders = slots[:, SCENE_SLOTS:, 3] > cylinder_tops
+    assert (on_the_cylinders & dropped).any(), "no shape came to rest above the cylinders"
