@@ -4,7 +4,6 @@ results for the three splits, and episodes in which tools were really placed."""
 
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -14,14 +13,10 @@ from actgen.config import load_config
 from actgen.envs.create.catalog import NO_OP_ID
 from actgen.envs.create.env import PLACEMENT_FEATURES
 from actgen.envs.suite import get_suite
-from actgen.ppo.rollout import Rollout
-from actgen.record.reader import read_messages, recording_files
 from actgen.runs import RunDir
 
-ROOT = Path(__file__).resolve().parents[2]
-RUN_TIMEOUT_SECONDS = 900
-"""A run that has not finished by then is stuck (the smoke preset takes about two minutes alone on
-2 cores, several when other work shares them)."""
+from local_launch import RUN_TIMEOUT_SECONDS, recorded_rollouts, run_preset
+
 SPLITS = {"train", "val", "test"}
 
 pytestmark = pytest.mark.timeout(RUN_TIMEOUT_SECONDS + 60)
@@ -29,17 +24,7 @@ pytestmark = pytest.mark.timeout(RUN_TIMEOUT_SECONDS + 60)
 
 @pytest.fixture(scope="module")
 def smoke(tmp_path_factory) -> Path:
-    run_dir = tmp_path_factory.mktemp("create") / "create-smoke"
-    done = subprocess.run([str(ROOT / "deploy" / "local.sh"), "--env", "create", "--preset", "smoke", "--run", str(run_dir), "--quiet"],
-                          capture_output=True, text=True, timeout=RUN_TIMEOUT_SECONDS)
-    logs = "\n".join(f"--- {log.name}\n{log.read_text()[-3000:]}" for log in sorted(RunDir(run_dir).logs_dir.glob("*.log")))
-    assert done.returncode == 0, f"the run failed:\n{done.stdout}\n{done.stderr}\n{logs}"
-    return run_dir
-
-
-def recorded_rollouts(run_dir: Path) -> list[Rollout]:
-    messages = read_messages(recording_files([RunDir(run_dir).record_dir()]))
-    return [Rollout.from_body(message.body()) for message in messages if message.topic.startswith("rollouts/")]
+    return run_preset("create", "smoke", tmp_path_factory.mktemp("create") / "create-smoke")
 
 
 def test_the_smoke_run_scores_train_validation_and_test(smoke):

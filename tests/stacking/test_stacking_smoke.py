@@ -5,7 +5,6 @@ shapes that the state then named."""
 
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -14,14 +13,10 @@ import pytest
 from actgen.config import load_config
 from actgen.envs.stacking.env import SCENE_SLOTS, STATE_FEATURES
 from actgen.envs.suite import get_suite
-from actgen.ppo.rollout import Rollout
-from actgen.record.reader import read_messages, recording_files
 from actgen.runs import RunDir
 
-ROOT = Path(__file__).resolve().parents[2]
-RUN_TIMEOUT_SECONDS = 900
-"""A run that has not finished by then is stuck (the smoke preset takes about a minute alone on
-2 cores, several when other work shares them)."""
+from local_launch import RUN_TIMEOUT_SECONDS, recorded_rollouts, run_preset
+
 SPLITS = {"train", "val", "test"}
 RESTING_TOLERANCE = 0.05
 """Metres: a shape's centre may sink this far below the table top (contacts are soft), no further."""
@@ -31,17 +26,11 @@ pytestmark = pytest.mark.timeout(RUN_TIMEOUT_SECONDS + 60)
 
 @pytest.fixture(scope="module")
 def smoke(tmp_path_factory) -> Path:
-    run_dir = tmp_path_factory.mktemp("stacking") / "stacking-smoke"
-    done = subprocess.run([str(ROOT / "deploy" / "local.sh"), "--env", "stacking", "--preset", "smoke", "--run", str(run_dir), "--quiet"],
-                          capture_output=True, text=True, timeout=RUN_TIMEOUT_SECONDS)
-    logs = "\n".join(f"--- {log.name}\n{log.read_text()[-3000:]}" for log in sorted(RunDir(run_dir).logs_dir.glob("*.log")))
-    assert done.returncode == 0, f"the run failed:\n{done.stdout}\n{done.stderr}\n{logs}"
-    return run_dir
+    return run_preset("stacking", "smoke", tmp_path_factory.mktemp("stacking") / "stacking-smoke")
 
 
 def recorded_observations(run_dir: Path) -> np.ndarray:
-    messages = read_messages(recording_files([RunDir(run_dir).record_dir()]))
-    rollouts = [Rollout.from_body(message.body()) for message in messages if message.topic.startswith("rollouts/")]
+    rollouts = recorded_rollouts(run_dir)
     assert rollouts
     return np.concatenate([rollout.obs.reshape(-1, rollout.obs.shape[-1]) for rollout in rollouts])
 
