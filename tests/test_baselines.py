@@ -1,11 +1,10 @@
 """The baselines, each one setting away: random embeddings; the nearest-neighbour policy (a Gaussian
 point, the nearest *available* action, the point's log-density for PPO); the distance-based
 policy (minus squared distances as utilities); a PPO update for every policy kind; and the
-default utility policy unchanged, to the bit, by the heads added beside it."""
+default utility policy unchanged by the heads added beside it."""
 
 from __future__ import annotations
 
-import hashlib
 import math
 
 import gymnasium as gym
@@ -161,35 +160,44 @@ def test_nearest_neighbour_evaluation_takes_actions_of_the_evaluated_split_only(
     assert result.episodes == 4 and 0.0 <= result.score <= 1.0
 
 
-def digest(tensors: dict[str, torch.Tensor] | list[tuple[str, torch.Tensor]]) -> str:
-    """A short digest of named tensors' exact bytes."""
-    hashed = hashlib.sha256()
-    for name, tensor in (tensors.items() if isinstance(tensors, dict) else tensors):
-        hashed.update(name.encode())
-        hashed.update(tensor.detach().contiguous().numpy().tobytes())
-    return hashed.hexdigest()[:16]
+def fingerprint(tensors: dict[str, torch.Tensor] | list[tuple[str, torch.Tensor]]) -> tuple[int, float, float]:
+    """Named tensors as (elements, sum, dot product with fixed Gaussian weights): a change to any
+    element shows, while the rounding by which one CPU's kernels differ from another's (the QR of
+    the orthogonal init) does not, as it would in a digest of the exact bytes."""
+    items = list(tensors.items() if isinstance(tensors, dict) else tensors)
+    flat = np.concatenate([tensor.detach().double().reshape(-1).numpy() for _, tensor in items])
+    weights = np.random.default_rng(0).standard_normal(flat.size)
+    return flat.size, float(flat.sum()), float(flat @ weights)
 
 
-def test_the_default_utility_policy_is_unchanged_to_the_bit(table):
-    """Digests recorded before the baselines were added: the same parameters, created in the same
-    order from the same generator, and the same outputs."""
+def same_fingerprint(actual: tuple[int, float, float], recorded: tuple[int, float, float]) -> bool:
+    return actual[0] == recorded[0] and actual[1:] == pytest.approx(recorded[1:], rel=1e-5, abs=1e-6)
+
+
+def test_the_default_utility_policy_is_unchanged_by_the_heads_added_beside_it(table):
+    """Fingerprints of code whose exact bytes matched digests recorded before the baselines were
+    added (on the CI machine of 2026-12-18; a new machine's CPU rounds the orthogonal init's QR
+    differently): the same parameters, created in the same order from the same generator, and
+    the same outputs."""
     heads = UtilityPolicy(VECTOR_SPACE, EMBEDDING_DIM, CONFIG, ActionHead(param_dim=2, stop_choice=True), seed=3)
-    assert digest(heads.state_dict()) == "380e3b90bbe3bf58"
+    assert list(heads.state_dict())[:3] == ["obs_norm.mean", "obs_norm.var", "obs_norm.count"]
+    assert same_fingerprint(fingerprint(heads.state_dict()), (1552, 15.713115718334045, -13.764958727111583))
     run = smoke_config()
-    assert digest(make_policy(run, SUITE.spec(run), table.dim).state_dict()) == "7d929f1cc1e7508d"
+    policy = make_policy(run, SUITE.spec(run), table.dim)
+    assert same_fingerprint(fingerprint(policy.state_dict()), (144027, 980.2049453874135, -17.877108595763822))
     policy = make_test_utility_policy(param_dim=2, stop_choice=True, seed=3)
     obs, sets, embeddings = inputs()
     with torch.no_grad():
         output = policy(obs, sets, policy.action_keys(embeddings))
     outputs = [("logits", output.logits), ("value", output.value), ("a", output.params.concentration1), ("b", output.params.concentration0)]
-    assert digest(outputs) == "d0fe442ed44e22a5"
+    assert same_fingerprint(fingerprint(outputs), (52, 121.23340474069118, 6.279342665282296))
 
 
 def test_point_policies_share_the_encoders_and_critic_of_the_utility_policy():
     utility = UtilityPolicy(VECTOR_SPACE, EMBEDDING_DIM, CONFIG, seed=5)
     for policy in (NearestNeighbourPolicy(VECTOR_SPACE, EMBEDDING_DIM, CONFIG, seed=5), DistancePolicy(VECTOR_SPACE, EMBEDDING_DIM, CONFIG, seed=5)):
         shared = {name: tensor for name, tensor in policy.state_dict().items() if not name.startswith("point_head")}
-        assert digest(shared) == digest({name: utility.state_dict()[name] for name in shared})
+        assert all(torch.equal(tensor, utility.state_dict()[name]) for name, tensor in shared.items())
         assert isinstance(policy.point_head, nn.Linear)
     output = NearestNeighbourPolicy(VECTOR_SPACE, EMBEDDING_DIM, CONFIG, seed=5)(*inputs()[:2], inputs()[2])
     assert isinstance(output, PointOutput) and output.point.loc.shape == (len(output.value), EMBEDDING_DIM)
