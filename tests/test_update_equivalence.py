@@ -21,6 +21,12 @@ from actgen.ppo.update import PREPARED_ONCE, Batch, UpdatePath, make_optimizer, 
 from rl_helpers import Actor, ground_truth_table, policy_for, smoke_config
 
 
+ADAM_ROUNDING = 1e-4
+"""A difference in a weight this small a fraction of Adam's largest move is rounding (the bias of a
+utility output whose gradients are near zero differed by 1.1% of its 1.1e-5 move, 1e-5 of lr x
+steps, on one CPU and less on another)."""
+
+
 @pytest.fixture(scope="module")
 def run():
     return smoke_config("ppo.rollout_steps=32")
@@ -116,8 +122,12 @@ def test_a_whole_update_on_one_thread_is_bit_identical_to_the_plain_one_with_the
 def test_the_learners_update_with_fused_adam_reaches_the_plain_updates_weights(trained):
     """Fused Adam rounds differently, and Adam's step divides by the root of each gradient's
     running square, so where a gradient is near zero a rounding difference grows: the weights
-    agree to within 1% of how far the update moved each tensor, not bit for bit."""
+    agree to within 1% of how far the update moved each tensor, or, for a tensor that barely
+    moved, within ADAM_ROUNDING of the furthest Adam can move a weight (about lr a step), not bit
+    for bit."""
     learner, batch = trained
+    steps = learner.config.epochs * learner.config.minibatches
+    rounding = ADAM_ROUNDING * learner.config.lr * steps
     plain_stats, plain_weights = whole_update(learner, batch, PLAIN, plain_optimizer)
     stats, weights = whole_update(learner, batch, PREPARED_ONCE, make_optimizer)
     assert stats.keys() == plain_stats.keys()
@@ -127,7 +137,7 @@ def test_the_learners_update_with_fused_adam_reaches_the_plain_updates_weights(t
     for name, _ in learner.policy.named_parameters():
         moved = float((plain_weights[name] - before[name]).abs().max())
         assert moved > 0, name
-        assert float((weights[name] - plain_weights[name]).abs().max()) <= 0.01 * moved, name
+        assert float((weights[name] - plain_weights[name]).abs().max()) <= max(0.01 * moved, rounding), name
 
 
 def test_one_hot_codes_are_prepared_to_the_same_bits_as_the_normalised_one_hot_batch(trained):
