@@ -5,6 +5,7 @@ default utility policy unchanged by the heads added beside it."""
 
 from __future__ import annotations
 
+import hashlib
 import math
 
 import gymnasium as gym
@@ -160,18 +161,23 @@ def test_nearest_neighbour_evaluation_takes_actions_of_the_evaluated_split_only(
     assert result.episodes == 4 and 0.0 <= result.score <= 1.0
 
 
-def fingerprint(tensors: dict[str, torch.Tensor] | list[tuple[str, torch.Tensor]]) -> tuple[int, float, float]:
-    """Named tensors as (elements, sum, dot product with fixed Gaussian weights): a change to any
-    element shows, while the rounding by which one CPU's kernels differ from another's (the QR of
-    the orthogonal init) does not, as it would in a digest of the exact bytes."""
+Fingerprint = tuple[str, int, float, float]
+
+
+def fingerprint(tensors: dict[str, torch.Tensor] | list[tuple[str, torch.Tensor]]) -> Fingerprint:
+    """Named tensors as (a digest of their names in order, elements, sum, dot product with fixed
+    Gaussian weights): a change to any name or element shows, while the rounding by which one
+    CPU's kernels differ from another's (the QR of the orthogonal init) does not, as it would in
+    a digest of the exact bytes."""
     items = list(tensors.items() if isinstance(tensors, dict) else tensors)
+    names = hashlib.sha256("\n".join(name for name, _ in items).encode()).hexdigest()[:16]
     flat = np.concatenate([tensor.detach().double().reshape(-1).numpy() for _, tensor in items])
     weights = np.random.default_rng(0).standard_normal(flat.size)
-    return flat.size, float(flat.sum()), float(flat @ weights)
+    return names, flat.size, float(flat.sum()), float(flat @ weights)
 
 
-def same_fingerprint(actual: tuple[int, float, float], recorded: tuple[int, float, float]) -> bool:
-    return actual[0] == recorded[0] and actual[1:] == pytest.approx(recorded[1:], rel=1e-5, abs=1e-6)
+def same_fingerprint(actual: Fingerprint, recorded: Fingerprint) -> bool:
+    return actual[:2] == recorded[:2] and actual[2:] == pytest.approx(recorded[2:], rel=1e-5, abs=1e-6)
 
 
 def test_the_default_utility_policy_is_unchanged_by_the_heads_added_beside_it(table):
@@ -180,17 +186,16 @@ def test_the_default_utility_policy_is_unchanged_by_the_heads_added_beside_it(ta
     differently): the same parameters, created in the same order from the same generator, and
     the same outputs."""
     heads = UtilityPolicy(VECTOR_SPACE, EMBEDDING_DIM, CONFIG, ActionHead(param_dim=2, stop_choice=True), seed=3)
-    assert list(heads.state_dict())[:3] == ["obs_norm.mean", "obs_norm.var", "obs_norm.count"]
-    assert same_fingerprint(fingerprint(heads.state_dict()), (1552, 15.713115718334045, -13.764958727111583))
+    assert same_fingerprint(fingerprint(heads.state_dict()), ("0db3413d1a05ba4f", 1552, 15.713115718334045, -13.764958727111583))
     run = smoke_config()
     policy = make_policy(run, SUITE.spec(run), table.dim)
-    assert same_fingerprint(fingerprint(policy.state_dict()), (144027, 980.2049453874135, -17.877108595763822))
+    assert same_fingerprint(fingerprint(policy.state_dict()), ("bbf04f0c9d8e3118", 144027, 980.2049453874135, -17.877108595763822))
     policy = make_test_utility_policy(param_dim=2, stop_choice=True, seed=3)
     obs, sets, embeddings = inputs()
     with torch.no_grad():
         output = policy(obs, sets, policy.action_keys(embeddings))
     outputs = [("logits", output.logits), ("value", output.value), ("a", output.params.concentration1), ("b", output.params.concentration0)]
-    assert same_fingerprint(fingerprint(outputs), (52, 121.23340474069118, 6.279342665282296))
+    assert same_fingerprint(fingerprint(outputs), ("3592b2457164c19b", 52, 121.23340474069118, 6.279342665282296))
 
 
 def test_point_policies_share_the_encoders_and_critic_of_the_utility_policy():
