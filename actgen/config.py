@@ -54,6 +54,20 @@ class EmbeddingConfig(Section):
     samples_per_action: PositiveInt = 672
     """Samples S drawn (without replacement) from an action's dataset per training item."""
     lr: PositiveFloat = 1e-3
+    latent_batch_norm: bool = False
+    """End q(c | D), q(z | x, c) and p(z | c) with a batch norm over all their outputs, as the
+    reference does (`actgen.embedding.networks.GlobalBatchNorm`); docs/gridworld.md, "The
+    paper's input", measures it."""
+    decoder_predicts_change: bool = False
+    """The trajectory decoder predicts each step as the step before plus a change it outputs
+    (for Gaussian inputs that are states, such as the grid world's raw cells), not the step itself."""
+    kl_warmup_batches: NonNegativeInt = 0
+    """The KL terms' weight β rises linearly from 0 to 1 over this many batches (0: β = 1 from
+    the start), so that the latents cost little while the decoder learns to read them (a decoder
+    that learns to do without them first leaves them unused: posterior collapse)."""
+    optimizer: Literal["radam", "adam"] = "radam"
+    """RAdam (the reference's) damps its first steps while its variance estimate warms up (at step
+    256 of a run, a step is still about a third of lr); Adam takes whole steps from the start."""
     grad_clamp: PositiveFloat = 0.5
     """Gradients are clamped elementwise to [-grad_clamp, grad_clamp]."""
     ema_decay: Annotated[float, Field(ge=0, lt=1)] = 0.0

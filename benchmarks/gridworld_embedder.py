@@ -88,7 +88,7 @@ def main() -> None:
     torch.manual_seed(run.seed)
     config = run.embedding
     model = HierarchicalVAE(SUITE.sample_codec(run, dataset, splits.train), config.action_dim, config.instance_dim,
-                            config.encoder_dim, config.hidden_dim, config.statistic_dim)
+                            config.encoder_dim, config.hidden_dim, config.statistic_dim, config.latent_batch_norm, config.decoder_predicts_change)
     data = torch.from_numpy(dataset.gather(splits.train))
     every = args.every or config.epochs
     seconds = 0.0

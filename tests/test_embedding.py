@@ -12,9 +12,10 @@ import torch
 from actgen.config import EmbeddingConfig
 from actgen.embedding.clusters import equal_size_clusters
 from actgen.embedding.codecs import GaussianDisplacements, GaussianFeatures, GaussianMoves
-from actgen.embedding.hvae import HierarchicalVAE
+from actgen.embedding.hvae import ElboTerms, HierarchicalVAE, TrajectoryDecoder
+from actgen.embedding.networks import GaussianLayer
 from actgen.embedding.table import EmbeddingTable
-from actgen.embedding.train import EmbedderTrainer
+from actgen.embedding.train import EmbedderTrainer, kl_weight
 from actgen.envs.gridworld.suite import ground_truth_features
 from actgen.splits import reference_splits
 
@@ -37,10 +38,12 @@ def small_hvae(seed: int = 0) -> HierarchicalVAE:
     return HierarchicalVAE(GaussianFeatures(centre, centre), action_dim=4, instance_dim=4, encoder_dim=16, hidden_dim=16, statistic_dim=16)
 
 
-def test_hvae_loss_falls_on_a_tiny_dataset(tmp_path):
+@pytest.mark.parametrize("optimizer", ["radam", "adam"])
+def test_hvae_loss_falls_on_a_tiny_dataset(tmp_path, optimizer):
     data = straight_line_datasets()
     model = small_hvae()
-    config = EmbeddingConfig(epochs=150, lr=5e-3, batch_actions=ACTIONS, samples_per_action=SAMPLES, action_dim=4, ema_decay=0.0)
+    config = EmbeddingConfig(epochs=150, lr=5e-3, batch_actions=ACTIONS, samples_per_action=SAMPLES, action_dim=4, ema_decay=0.0,
+                             optimizer=optimizer, kl_warmup_batches=50)
 
     def loss() -> float:
         torch.manual_seed(1)  # the same reparameterisation noise before and after
@@ -51,6 +54,14 @@ def test_hvae_loss_falls_on_a_tiny_dataset(tmp_path):
     EmbedderTrainer(model, data, config, hierarchical=True, seed=0, checkpoint=tmp_path / "checkpoint.pt", fingerprint="test").run(progress=False)
     after = loss()
     assert after < 0.5 * before, (before, after)  # 101 -> 46 here
+
+
+def test_the_kl_weight_rises_linearly_over_the_warmup_and_the_loss_scales_only_the_kl():
+    assert [kl_weight(batch, warmup_batches=4) for batch in (0, 1, 2, 4, 9)] == [0.0, 0.25, 0.5, 1.0, 1.0]
+    assert kl_weight(0, warmup_batches=0) == 1.0
+    terms = ElboTerms(reconstruction=torch.tensor(-10.0), kl_action=torch.tensor(1.0), kl_instance=torch.tensor(3.0))
+    assert float(terms.loss()) == 4.0 + 10.0
+    assert float(terms.loss(reconstruction_weight=2.0, kl_weight=0.5)) == 0.5 * 4.0 / 2.0 + 2.0 * 10.0
 
 
 def test_displacement_inputs_are_the_trajectory_less_its_start_over_the_scale():
@@ -133,3 +144,33 @@ def test_embeddings_file_holds_ids_vectors_split_and_clusters_of_training_action
     np.testing.assert_array_equal(np.flatnonzero(split == 0), np.sort(splits.train))
     loaded = EmbeddingTable.load(tmp_path / "embeddings.npz")
     assert loaded.method == "ground_truth" and loaded.model_id == EmbeddingTable.build(vectors, splits, clusters, "x").model_id
+
+
+@torch.no_grad()
+def test_the_latents_batch_norm_standardises_the_whole_output_but_not_each_dimension():
+    torch.manual_seed(0)
+    layer = GaussianLayer(in_features=3, dim=4, batch_norm=True)
+    for scale in (1.0, 1e3):
+        inputs = scale * torch.randn(64, 3)
+        mean, logvar = layer(inputs)
+        raw = layer.mean(inputs)
+        by_hand = (raw - raw.mean()) / torch.sqrt(raw.var(unbiased=False) + 1e-3)
+        torch.testing.assert_close(mean, by_hand, rtol=1e-4, atol=1e-5)
+        assert torch.equal(logvar, layer.logvar.expand(64, 4))
+    # One channel for the whole tensor: with inputs that barely differ, the spread is between the
+    # dimensions' offsets, and each dimension still barely differs between inputs.
+    mean, _ = layer(1e-3 * torch.randn(64, 3))
+    assert float(mean.std(unbiased=False)) > 0.95 and float(mean.std(dim=0).max()) < 0.05
+
+
+@torch.no_grad()
+def test_a_decoder_that_predicts_changes_repeats_the_first_step_when_it_outputs_nothing():
+    centre = np.full(2, (GRID - 1) / 2, dtype=np.float32)
+    codec = GaussianFeatures(centre, centre)
+    inputs = codec.inputs(straight_line_datasets()[0])  # [S, T, 2]
+    for predicts_change, expected in ((True, inputs[:, :1]), (False, torch.zeros_like(inputs[:, :1]))):
+        decoder = TrajectoryDecoder(codec, condition_dim=3, hidden=8, predicts_change=predicts_change)
+        torch.nn.init.zeros_(decoder.out.weight)
+        torch.nn.init.zeros_(decoder.out.bias)
+        predictions = decoder(torch.randn(len(inputs), 3), inputs)
+        torch.testing.assert_close(predictions, expected.expand(-1, STEPS - 1, -1))

@@ -20,6 +20,7 @@ from torch import nn
 from actgen.embedding.codecs import SampleCodec
 from actgen.embedding.networks import (
     GaussianLayer,
+    GlobalBatchNorm,
     ResidualMLP,
     TrajectoryEncoder,
     gaussian_kl,
@@ -37,18 +38,23 @@ class ElboTerms:
     kl_action: torch.Tensor
     kl_instance: torch.Tensor
 
-    def loss(self, reconstruction_weight: float = 1.0) -> torch.Tensor:
-        """The training loss: KL / w - w * reconstruction (w > 1 early in training, reference §1.3)."""
+    def loss(self, reconstruction_weight: float = 1.0, kl_weight: float = 1.0) -> torch.Tensor:
+        """The training loss: β KL / w - w * reconstruction (w > 1 early in training, reference §1.3;
+        β < 1 while the KL warms up)."""
         kl = self.kl_action + self.kl_instance
-        return kl / reconstruction_weight - reconstruction_weight * self.reconstruction
+        return kl_weight * kl / reconstruction_weight - reconstruction_weight * self.reconstruction
 
 
 class TrajectoryDecoder(nn.Module):
     """p(x | condition): from a trajectory's real first step, predicts each next step from the
-    previous prediction (no teacher forcing), with an LSTM cell gated by the condition vector."""
+    previous prediction (no teacher forcing), with an LSTM cell gated by the condition vector.
 
-    def __init__(self, codec: SampleCodec, condition_dim: int, hidden: int):
+    With `predicts_change`, the network's output is added to the step it read, so that a step
+    like the one before costs nothing to say (for inputs that are states, such as raw cells)."""
+
+    def __init__(self, codec: SampleCodec, condition_dim: int, hidden: int, predicts_change: bool = False):
         super().__init__()
+        self.predicts_change = predicts_change
         self.feedback = codec.feedback  # a function, so the codec's parameters belong to the model once
         self.condition = relu_linear(condition_dim, hidden)
         self.step_in = relu_linear(codec.features, hidden)
@@ -65,6 +71,8 @@ class TrajectoryDecoder(nn.Module):
             features = self.step_mlp(torch.relu(self.step_in(step)))
             memory = self.cell(context * features, memory)
             prediction = self.out(self.out_mlp(memory[0]))
+            if self.predicts_change:
+                prediction = prediction + step
             predictions.append(prediction)
             step = self.feedback(prediction)
         return torch.stack(predictions, dim=1)
@@ -83,51 +91,54 @@ class SampleDecoder(nn.Module):
         return self.body(condition).unsqueeze(1)
 
 
-def make_decoder(codec: SampleCodec, condition_dim: int, hidden: int) -> TrajectoryDecoder | SampleDecoder:
+def make_decoder(codec: SampleCodec, condition_dim: int, hidden: int, predicts_change: bool = False) -> TrajectoryDecoder | SampleDecoder:
     """The decoder that fits `codec`'s samples: autoregressive over steps, or one step from the condition."""
-    decoder = TrajectoryDecoder if codec.autoregressive else SampleDecoder
-    return decoder(codec, condition_dim, hidden)
+    if not codec.autoregressive:
+        return SampleDecoder(codec, condition_dim, hidden)
+    return TrajectoryDecoder(codec, condition_dim, hidden, predicts_change)
 
 
 class StatisticNetwork(nn.Module):
     """q(c | D): a transform of each sample's features, mean-pooled over the dataset, to a Gaussian."""
 
-    def __init__(self, in_features: int, width: int, action_dim: int):
+    def __init__(self, in_features: int, width: int, action_dim: int, batch_norm: bool = False):
         super().__init__()
         self.pre_pool = nn.Sequential(relu_linear(in_features, width), nn.ReLU(), ResidualMLP(width, 2), nn.Linear(width, width))
         self.post_pool = nn.Sequential(ResidualMLP(width, 3), nn.Linear(width, 2 * action_dim))
+        self.norm = GlobalBatchNorm() if batch_norm else nn.Identity()
 
     def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Sample features [..., S, in] to the mean and log-variance of c, each [..., action_dim]."""
         return self.from_pooled(self.pre_pool(features).mean(dim=-2))
 
     def from_pooled(self, pooled: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        mean, logvar = self.post_pool(pooled).chunk(2, dim=-1)
+        mean, logvar = self.norm(self.post_pool(pooled)).chunk(2, dim=-1)
         return mean, logvar
 
 
 class InstanceNetwork(nn.Module):
     """A Gaussian over z from an input vector: the posterior q(z | h, c) or the prior p(z | c)."""
 
-    def __init__(self, in_features: int, hidden: int, instance_dim: int):
+    def __init__(self, in_features: int, hidden: int, instance_dim: int, batch_norm: bool = False):
         super().__init__()
         self.body = nn.Sequential(relu_linear(in_features, hidden), nn.ReLU(), ResidualMLP(hidden, 2), ResidualMLP(hidden, 2))
-        self.head = GaussianLayer(hidden, instance_dim)
+        self.head = GaussianLayer(hidden, instance_dim, batch_norm)
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         return self.head(self.body(x))
 
 
 class HierarchicalVAE(nn.Module):
-    def __init__(self, codec: SampleCodec, action_dim: int, instance_dim: int, encoder_dim: int, hidden_dim: int, statistic_dim: int):
+    def __init__(self, codec: SampleCodec, action_dim: int, instance_dim: int, encoder_dim: int, hidden_dim: int, statistic_dim: int,
+                 latent_batch_norm: bool = False, decoder_predicts_change: bool = False):
         super().__init__()
         self.codec = codec
         self.action_dim = action_dim
         self.encoder = TrajectoryEncoder(codec.features, encoder_dim)
-        self.statistic = StatisticNetwork(encoder_dim, statistic_dim, action_dim)
-        self.posterior = InstanceNetwork(encoder_dim + action_dim, hidden_dim, instance_dim)
-        self.prior = InstanceNetwork(action_dim, hidden_dim, instance_dim)
-        self.decoder = make_decoder(codec, instance_dim + action_dim, hidden_dim)
+        self.statistic = StatisticNetwork(encoder_dim, statistic_dim, action_dim, latent_batch_norm)
+        self.posterior = InstanceNetwork(encoder_dim + action_dim, hidden_dim, instance_dim, latent_batch_norm)
+        self.prior = InstanceNetwork(action_dim, hidden_dim, instance_dim, latent_batch_norm)
+        self.decoder = make_decoder(codec, instance_dim + action_dim, hidden_dim, decoder_predicts_change)
 
     def elbo_terms(self, raw: torch.Tensor, dataset_size: int | None = None) -> ElboTerms:
         """The ELBO of a batch of action datasets, raw [B actions, S samples, *sample shape], per sample.

@@ -44,17 +44,34 @@ class TrajectoryEncoder(nn.Module):
         return output.view(*output.shape[:2], 2, self.hidden).mean(dim=(1, 2))
 
 
-class GaussianLayer(nn.Module):
-    """A diagonal Gaussian whose mean is a linear map of its input and whose log-variance is one
-    learned vector shared by every input (reference §1.2: the posterior and prior of z)."""
+class GlobalBatchNorm(nn.Module):
+    """A batch norm of every element of its input as one channel: one mean, one variance and one
+    affine pair for the whole tensor (the reference's `BatchNorm1d(1)` after its latents' layers).
+    It fixes the overall scale of a latent's outputs; offsets between dimensions satisfy it as
+    well as differences between inputs do, so it does not by itself keep a latent from saying the
+    same for every input."""
 
-    def __init__(self, in_features: int, dim: int):
+    def __init__(self):
+        super().__init__()
+        self.norm = nn.BatchNorm1d(1, eps=1e-3, momentum=1e-2)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.norm(x.reshape(-1, 1)).view_as(x)
+
+
+class GaussianLayer(nn.Module):
+    """A diagonal Gaussian whose mean is a linear map of its input (then, optionally, a
+    `GlobalBatchNorm`) and whose log-variance is one learned vector shared by every input
+    (reference §1.2: the posterior and prior of z)."""
+
+    def __init__(self, in_features: int, dim: int, batch_norm: bool = False):
         super().__init__()
         self.mean = nn.Linear(in_features, dim)
+        self.norm = GlobalBatchNorm() if batch_norm else nn.Identity()
         self.logvar = nn.Parameter(torch.zeros(dim))
 
     def forward(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        mean = self.mean(x)
+        mean = self.norm(self.mean(x))
         return mean, self.logvar.expand_as(mean)
 
 

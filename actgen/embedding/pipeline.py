@@ -128,8 +128,9 @@ def _learn(run: RunConfig, suite: ActionSource, dataset: ActionDataset, splits: 
 def _make_model(run: RunConfig, codec: SampleCodec) -> torch.nn.Module:
     config = run.embedding
     if config.method == "hvae":
-        return HierarchicalVAE(codec, config.action_dim, config.instance_dim, config.encoder_dim, config.hidden_dim, config.statistic_dim)
-    return TrajectoryVAE(codec, config.action_dim, config.encoder_dim, config.hidden_dim)
+        return HierarchicalVAE(codec, config.action_dim, config.instance_dim, config.encoder_dim, config.hidden_dim, config.statistic_dim,
+                               config.latent_batch_norm, config.decoder_predicts_change)
+    return TrajectoryVAE(codec, config.action_dim, config.encoder_dim, config.hidden_dim, config.decoder_predicts_change)
 
 
 def _fingerprint(run: RunConfig, dataset: ActionDataset) -> str:

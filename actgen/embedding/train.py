@@ -31,6 +31,9 @@ class TrainingReport:
     kl_instance: float
 
 
+OPTIMIZERS = {"radam": torch.optim.RAdam, "adam": torch.optim.Adam}
+
+
 def check_batches_fit(config: EmbeddingConfig, train_actions: int, samples_per_action: int) -> None:
     """Refuse, in one line, batches larger than the training actions or their datasets."""
     if config.samples_per_action > samples_per_action:
@@ -46,8 +49,13 @@ def reconstruction_weight(epoch: int) -> float:
     return 1.0 + 0.5**epoch
 
 
+def kl_weight(batch: int, warmup_batches: int) -> float:
+    """β of the KL terms at training batch `batch` (from 0): linear from 0 to 1 over the warm-up."""
+    return min(1.0, batch / warmup_batches) if warmup_batches else 1.0
+
+
 class EmbedderTrainer:
-    """Trains an embedder with RAdam and elementwise gradient clamping, one epoch being as many
+    """Trains an embedder with RAdam (or Adam) and elementwise gradient clamping, one epoch being as many
     batches as there are full batches of training actions.
 
     `data` holds every training action's samples, [A actions, N samples, T steps, ...]. A
@@ -64,7 +72,7 @@ class EmbedderTrainer:
         self.hierarchical = hierarchical
         self.checkpoint = checkpoint
         self.fingerprint = fingerprint
-        self.optimizer = torch.optim.RAdam(model.parameters(), lr=config.lr)
+        self.optimizer = OPTIMIZERS[config.optimizer](model.parameters(), lr=config.lr)
         self.generator = torch.Generator(device=data.device).manual_seed(seed)
         torch.manual_seed(seed)
         self.average = AveragedModel(model, multi_avg_fn=get_ema_multi_avg_fn(config.ema_decay), use_buffers=True) if config.ema_decay else None
@@ -116,8 +124,9 @@ class EmbedderTrainer:
             check_stop("embedder training")
             actions = order[batch * self.config.batch_actions : (batch + 1) * self.config.batch_actions]
             terms = self.model.elbo_terms(self._batch(actions), dataset_size=self.data.shape[1])
+            beta = kl_weight(self.epoch * self.batches_per_epoch + batch, self.config.kl_warmup_batches)
             self.optimizer.zero_grad(set_to_none=True)
-            terms.loss(weight).backward()
+            terms.loss(weight, beta).backward()
             nn.utils.clip_grad_value_(self.model.parameters(), self.config.grad_clamp)
             self.optimizer.step()
             if self.average is not None:

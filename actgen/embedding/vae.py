@@ -16,12 +16,12 @@ from actgen.embedding.networks import TrajectoryEncoder, gaussian_kl, reparamete
 
 
 class TrajectoryVAE(nn.Module):
-    def __init__(self, codec: SampleCodec, latent_dim: int, encoder_dim: int, hidden_dim: int):
+    def __init__(self, codec: SampleCodec, latent_dim: int, encoder_dim: int, hidden_dim: int, decoder_predicts_change: bool = False):
         super().__init__()
         self.codec = codec
         self.encoder = TrajectoryEncoder(codec.features, encoder_dim)
         self.posterior = nn.Linear(encoder_dim, 2 * latent_dim)
-        self.decoder = make_decoder(codec, latent_dim, hidden_dim)
+        self.decoder = make_decoder(codec, latent_dim, hidden_dim, decoder_predicts_change)
 
     def elbo_terms(self, raw: torch.Tensor, dataset_size: int | None = None) -> ElboTerms:
         """The ELBO of a batch of samples, raw [N, *sample shape] (any mix of actions); every

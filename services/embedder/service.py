@@ -12,7 +12,6 @@ from actgen.bus.codec import encode
 from actgen.bus.node import POLL_SECONDS, Node
 from actgen.config import RunConfig
 from actgen.embedding.pipeline import build_embeddings
-from actgen.embedding.table import EmbeddingTable
 from actgen.envs.suite import get_suite
 from actgen.runs import RunDir
 from actgen.stages import StopRequested

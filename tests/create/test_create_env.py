@@ -7,7 +7,7 @@ from gymnasium.utils.env_checker import check_env
 
 import actgen.envs  # noqa: F401  (registers the ids)
 from actgen.envs.action_sets import FixedSet
-from actgen.envs.create.catalog import NO_OP_ID, TOOL_TYPES, ground_truth_features, tool, tool_type_ids
+from actgen.envs.create.catalog import NO_OP_ID, TOOL_TYPES, tool, tool_type_ids
 from actgen.envs.create.env import DEFAULT_SET_SIZE, NO_TOOL, CreateEnv, no_op_first
 from actgen.envs.create.game import (
     ALIVE_REWARD,

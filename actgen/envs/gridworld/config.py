@@ -2,7 +2,7 @@
 
 from typing import Literal
 
-from pydantic import Field, PositiveInt
+from pydantic import Field, PositiveFloat, PositiveInt
 
 from actgen.section import Section
 
@@ -29,4 +29,7 @@ class GridworldConfig(Section):
     encoding: Literal["onehot", "xy", "displacement", "moves"] = "onehot"
     """How the embedder sees a trajectory: two 80-way one-hots per state, raw (x, y), (x, y) less
     the start, or each step's change of (x, y) from the step before."""
+    xy_cells_per_unit: PositiveFloat | None = None
+    """With `encoding = "xy"`: cells per unit of the embedder's input, the cells centred on the
+    grid's middle (None: half the grid, so that the input spans [-1, 1])."""
     dataset: GridDatasetConfig = GridDatasetConfig()

@@ -63,7 +63,8 @@ class GridworldSuite(EnvSuite):
         if run.gridworld.encoding == "moves":
             return GaussianMoves(scale=np.ones(2, dtype=np.float32))
         centre = np.full(2, (size - 1) / 2, dtype=np.float32)
-        return GaussianFeatures(offset=centre, scale=centre)
+        scale = centre if run.gridworld.xy_cells_per_unit is None else np.full(2, run.gridworld.xy_cells_per_unit, dtype=np.float32)
+        return GaussianFeatures(offset=centre, scale=scale)
 
     def embedding_quality(self, run: RunConfig, vectors: np.ndarray, splits: Splits) -> dict[str, float]:
         features = ground_truth_features()
