@@ -127,7 +127,8 @@ def test_assignment_is_validated_too():
         ("gridworld", "smoke", [], "hvae-utility"),
         # the input is named where it is not the paper's (one-hot cells), whatever the preset;
         # the local preset's uniform sets are its own setting, no ablation
-        ("gridworld", "local", [], "hvae-moves-utility"),
+        ("gridworld", "local", [], "hvae-xy-utility"),
+        ("gridworld", "local", ["gridworld.encoding=moves"], "hvae-moves-utility"),
         ("gridworld", "local", ["gridworld.encoding=onehot"], "hvae-utility"),
         ("gridworld", "smoke", ["gridworld.encoding=xy", "sampling.mode=fixed", "ppo.entropy_coef=0"], "hvae-xy-utility-fixed-no-entropy"),
         ("gridworld", "smoke", ["embedding.method=vae", "policy.kind=distance"], "vae-distance"),
