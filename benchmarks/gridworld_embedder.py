@@ -31,7 +31,7 @@ import torch
 
 from actgen.config import load_config
 from actgen.datasets import ActionDataset
-from actgen.embedding.hvae import HierarchicalVAE
+from actgen.embedding.pipeline import make_model
 from actgen.embedding.quality import linear_probe_r2, nearest_neighbour_agreement
 from actgen.embedding.train import EmbedderTrainer
 from actgen.envs.gridworld import datasets
@@ -64,7 +64,7 @@ def show(label: str, figures: dict[str, float]) -> str:
 
 
 @torch.no_grad()
-def embed_all(model: HierarchicalVAE, dataset: ActionDataset, samples: int) -> np.ndarray:
+def embed_all(model: torch.nn.Module, dataset: ActionDataset, samples: int) -> np.ndarray:
     return np.stack([model.embed(torch.from_numpy(np.array(dataset.samples(a)[:samples]))).numpy() for a in range(NUM_ACTIONS)])
 
 
@@ -87,8 +87,7 @@ def main() -> None:
     dataset = datasets.generate_datasets(run.gridworld.dataset, run.seed, args.data / f"seed{run.seed}", progress=False)
     torch.manual_seed(run.seed)
     config = run.embedding
-    model = HierarchicalVAE(SUITE.sample_codec(run, dataset, splits.train), config.action_dim, config.instance_dim,
-                            config.encoder_dim, config.hidden_dim, config.statistic_dim, config.latent_batch_norm, config.decoder_predicts_change)
+    model = make_model(run, SUITE.sample_codec(run, dataset, splits.train))
     data = torch.from_numpy(dataset.gather(splits.train))
     every = args.every or config.epochs
     seconds = 0.0
@@ -96,7 +95,7 @@ def main() -> None:
         for epochs in range(every, config.epochs + every, every):
             epochs = min(epochs, config.epochs)
             stage = config.model_copy(update={"epochs": epochs, "checkpoint_every": every})
-            trainer = EmbedderTrainer(model, data, stage, hierarchical=True, seed=run.seed, checkpoint=Path(scratch) / "checkpoint.pt", fingerprint="benchmark")
+            trainer = EmbedderTrainer(model, data, stage, hierarchical=config.method == "hvae", seed=run.seed, checkpoint=Path(scratch) / "checkpoint.pt", fingerprint="benchmark")
             started = time.perf_counter()
             report = trainer.run(progress=False)
             seconds += time.perf_counter() - started

@@ -111,7 +111,7 @@ def _learn(run: RunConfig, suite: ActionSource, dataset: ActionDataset, splits: 
     config = run.embedding
     device = resolve_device(config.device)
     torch.manual_seed(run.seed)
-    model = _make_model(run, suite.sample_codec(run, dataset, splits.train)).to(device)
+    model = make_model(run, suite.sample_codec(run, dataset, splits.train)).to(device)
     fingerprint = _fingerprint(run, dataset)
     data = torch.from_numpy(dataset.gather(splits.train)).to(device)
     trainer = EmbedderTrainer(
@@ -125,7 +125,8 @@ def _learn(run: RunConfig, suite: ActionSource, dataset: ActionDataset, splits: 
     return vectors, report
 
 
-def _make_model(run: RunConfig, codec: SampleCodec) -> torch.nn.Module:
+def make_model(run: RunConfig, codec: SampleCodec) -> torch.nn.Module:
+    """The untrained embedder `run.embedding` describes, reading samples through `codec`."""
     config = run.embedding
     if config.method == "hvae":
         return HierarchicalVAE(codec, config.action_dim, config.instance_dim, config.encoder_dim, config.hidden_dim, config.statistic_dim,
