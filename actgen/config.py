@@ -391,6 +391,22 @@ def setting_changes(saved: RunConfig, new: RunConfig) -> list[str]:
             for key in keys if old_values.get(key) != new_values.get(key)]
 
 
+HOW_RUN_FIELDS = ("device", "torch_threads")
+"""Field names, in any section, that say where and on how many threads a part runs, not what it computes."""
+
+
+def preset_changes(run: RunConfig) -> list[str]:
+    """`key=value` (dotted keys) for every setting that `run` has other than its preset as the
+    preset reads now: what `--set` changed, or what the preset has changed since the run. The
+    seed, OPERATIONAL_SECTIONS, HOW_RUN_FIELDS and the settings that `RunConfig.method` names
+    are left out."""
+    preset = _flatten(json.loads(_reference_config(run.env, run.preset).model_dump_json(exclude={name for name in ENVS if name != run.env})))
+    named = {"embedding.method", "policy.kind", "sampling.mode", *(f"{run.env}.{name}" for name in EMBEDDER_INPUT_FIELDS)}
+    return [f"{key}={json.dumps(value)}" for key, value in _flatten(json.loads(run.to_json())).items()
+            if key != "seed" and key not in named and key.split(".", 1)[0] not in OPERATIONAL_SECTIONS
+            and key.rsplit(".", 1)[-1] not in HOW_RUN_FIELDS and preset.get(key) != value]
+
+
 def config_summary(run: RunConfig) -> str:
     """The resolved config in one line: env, preset, seed, then every setting that differs from
     the paper's defaults (what the preset and the overrides changed)."""

@@ -1,7 +1,9 @@
 """`actgen report`: finished runs gathered into one markdown table against the paper's numbers,
 with learning curves and bar charts of the test scores (PNG and SVG, matplotlib).
 
-Runs are grouped by what they ran (the task, the method, the preset and the split of the actions);
+Runs are grouped by what they ran (the task, the method, the preset, the split of the actions and
+any setting that differs from the preset as it reads now, so that runs of an older preset or with
+`--set` overrides are never averaged with the preset's own);
 the seeds of a group are summarised by their mean, standard deviation and 95% t-interval, beside
 each seed's own per-episode interval from its results.json. The paper's numbers are data,
 `actgen/data/paper_targets.json`, with their source.
@@ -10,6 +12,7 @@ each seed's own per-episode interval from its results.json. The paper's numbers 
 from __future__ import annotations
 
 import bisect
+import hashlib
 import json
 import math
 import os
@@ -20,7 +23,7 @@ from typing import Any
 
 from matplotlib.figure import Figure
 
-from actgen.config import RunConfig
+from actgen.config import RunConfig, preset_changes
 from actgen.errors import UserError
 from actgen.fileio import atomic_write, atomic_write_bytes, ensure_writable_dir
 from actgen.record.metrics_table import read_metrics
@@ -78,10 +81,22 @@ class GroupKey:
     preset: str
     split: str
     """The env's choice of action split (`reference`, `random`, `gran1`, ...; `-` where it has none)."""
+    changes: tuple[str, ...] = ()
+    """`key=value` of every setting other than the preset's (`actgen.config.preset_changes`)."""
 
     @property
     def slug(self) -> str:
-        return "-".join((self.task, self.method, self.preset, self.split))
+        parts = [self.task, self.method, self.preset, self.split]
+        if self.changes:
+            parts.append(hashlib.sha1("\n".join(self.changes).encode()).hexdigest()[:8])
+        return "-".join(parts)
+
+    @property
+    def preset_label(self) -> str:
+        """The preset, with the number of settings changed from it (`local +2 settings`)."""
+        if not self.changes:
+            return self.preset
+        return f"{self.preset} +{len(self.changes)} setting{'s' if len(self.changes) > 1 else ''}"
 
 
 @dataclass(frozen=True)
@@ -109,7 +124,7 @@ def group_key(config: RunConfig) -> GroupKey:
         task = f"create-{section.level}"
     elif getattr(section, "include_mu", False):
         task = f"{config.env}-mu"
-    return GroupKey(task, config.method, config.preset, str(getattr(section, "split", "-")))
+    return GroupKey(task, config.method, config.preset, str(getattr(section, "split", "-")), tuple(preset_changes(config)))
 
 
 def load_run(path: str | os.PathLike) -> RunSummary:
@@ -201,7 +216,7 @@ def paper_value(targets: dict[str, Any], key: GroupKey, split: str) -> float | N
 
 def markdown_table(groups: dict[GroupKey, list[RunSummary]], targets: dict[str, Any]) -> str:
     """One row per run, then the mean of its group's seeds (mean ± t-interval half-width, sd)."""
-    header = ["env", "method", "preset", "split", "seed", "env steps", "wall (run)", *(name for _, name in SPLIT_COLUMNS),
+    header = ["env", "method", "preset", "changes to the preset", "split", "seed", "env steps", "wall (run)", *(name for _, name in SPLIT_COLUMNS),
               "paper (test)", "paper (train)"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for key, runs in groups.items():
@@ -216,7 +231,8 @@ def markdown_table(groups: dict[GroupKey, list[RunSummary]], targets: dict[str, 
 
 
 def _row(key: GroupKey, seed: str, steps: str, wall: str, cells: list[str], paper: list[str]) -> str:
-    return "| " + " | ".join([key.task, key.method, key.preset, key.split, seed, steps, wall, *cells, *paper]) + " |"
+    changes = "<br>".join(f"`{change}`" for change in key.changes)
+    return "| " + " | ".join([key.task, key.method, key.preset, changes, key.split, seed, steps, wall, *cells, *paper]) + " |"
 
 
 def _spread_cell(spread: SeedSpread) -> str:
@@ -244,7 +260,7 @@ def curves_figure(key: GroupKey, runs: list[RunSummary]) -> Figure | None:
     for run in recorded:
         steps, scores = zip(*run.curve)
         axes.plot(steps, scores, marker=".", label=f"seed {run.seed}")
-    axes.set(xlabel="env steps", ylabel=f"validation {runs[0].metric}", title=f"{key.task}: {key.method}, {key.preset}, split {key.split}")
+    axes.set(xlabel="env steps", ylabel=f"validation {runs[0].metric}", title=f"{key.task}: {key.method}, {key.preset_label}, split {key.split}")
     axes.grid(alpha=0.3)
     axes.legend()
     return figure
@@ -267,7 +283,7 @@ def scores_figure(task: str, groups: dict[GroupKey, list[RunSummary]], targets: 
         paper = paper_value(targets, key, "test")
         if paper is not None:
             axes.hlines(paper, position - 0.4, position + 0.4, colors="tab:red", linestyles="--", label="paper" if position == 0 else None)
-    axes.set_xticks(range(len(groups)), [f"{key.method}\n{key.preset}, {key.split}" for key in groups], fontsize=8)
+    axes.set_xticks(range(len(groups)), [f"{key.method}\n{key.preset_label}, {key.split}" for key in groups], fontsize=8)
     axes.set(ylabel=f"test {next(iter(groups.values()))[0].metric}", title=f"{task}: test actions")
     axes.grid(axis="y", alpha=0.3)
     if axes.get_legend_handles_labels()[0]:

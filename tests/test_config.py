@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from actgen import config as config_module
-from actgen.config import RunConfig, load_config, load_saved_config, preset_names
+from actgen.config import RunConfig, load_config, load_saved_config, preset_changes, preset_names
 from actgen.errors import UserError
 
 
@@ -138,3 +138,13 @@ def test_assignment_is_validated_too():
 )
 def test_the_method_names_the_representation_its_input_the_policy_and_the_ablations_of_the_preset(env, preset, overrides, method):
     assert load_config(env, preset, overrides).method == method
+
+
+def test_preset_changes_name_what_a_run_computes_differently_from_its_preset():
+    assert preset_changes(load_config("gridworld", "local", seed=7)) == []
+    overridden = load_config("gridworld", "local", [
+        "embedding.epochs=8", "embedding.torch_threads=1", "bus.lease_ms=5000",  # one changes what is computed
+        "embedding.method=vae", "gridworld.encoding=moves", "sampling.mode=clusters",  # the method names these
+        "gridworld.xy_cells_per_unit=2",
+    ])
+    assert preset_changes(overridden) == ["embedding.epochs=8", "gridworld.xy_cells_per_unit=2.0"]

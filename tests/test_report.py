@@ -22,10 +22,10 @@ VALIDATIONS = {1: [(0, 0.1), (2, 0.4), (4, 0.6)], 2: [(0, 0.2), (2, 0.5), (4, 0.
 STEPS_PER_VERSION = 1000
 
 
-def fake_run(root: Path, seed: int) -> RunDir:
-    """A finished grid-world run of seed `seed`: its config, results.json and a recording of its
-    learner's metrics and its evaluator's validations."""
-    config = load_config("gridworld", "smoke", seed=seed)
+def fake_run(root: Path, seed: int, overrides: tuple[str, ...] = ()) -> RunDir:
+    """A finished grid-world run of seed `seed` (the smoke preset with `overrides`): its config,
+    results.json and a recording of its learner's metrics and its evaluator's validations."""
+    config = load_config("gridworld", "smoke", list(overrides), seed=seed)
     run = RunDir(root / f"gridworld-s{seed}").prepare(config)
     test = TEST_SCORES[seed]
     run.write_results({
@@ -101,13 +101,25 @@ def test_report_table_holds_each_seed_their_mean_and_the_papers_numbers(runs, tm
     rows = [line for line in table.splitlines() if line.startswith("| gridworld |")]
     assert len(rows) == 3
     first, _, mean = ([cell.strip() for cell in row.strip("|").split("|")] for row in rows)
-    assert first[:7] == ["gridworld", "hvae-utility", "smoke", "reference", "1", "4,000", "1 min 35 s"]
-    assert first[7:10] == ["0.900 [0.880, 0.920]", "0.600 [0.570, 0.630]", "0.700 [0.671, 0.727]"]
+    assert first[:8] == ["gridworld", "hvae-utility", "smoke", "", "reference", "1", "4,000", "1 min 35 s"]
+    assert first[8:11] == ["0.900 [0.880, 0.920]", "0.600 [0.570, 0.630]", "0.700 [0.671, 0.727]"]
     half = 12.706 * 0.03 * math.sqrt(2) / math.sqrt(2)
-    assert mean[4] == "mean of 2"
-    assert mean[9] == f"**0.730** ± {half:.3f} (sd {0.03 * math.sqrt(2):.3f})"
-    assert mean[10:] == ["0.73", ""]  # the paper's one-hot HVAE (the smoke preset reads one-hot cells); no train score for it
+    assert mean[5] == "mean of 2"
+    assert mean[10] == f"**0.730** ± {half:.3f} (sd {0.03 * math.sqrt(2):.3f})"
+    assert mean[11:] == ["0.73", ""]  # the paper's one-hot HVAE (the smoke preset reads one-hot cells); no train score for it
     assert load_targets()["source"] in table
+
+
+def test_a_run_with_settings_other_than_its_presets_is_a_group_of_its_own(runs, tmp_path):
+    """Same method, preset and split, but more HVAE epochs: not averaged with the preset's runs,
+    and the table names the setting (the seeds' numbers stay apart too)."""
+    longer = fake_run(tmp_path / "longer", 1, ("embedding.epochs=8", "ppo.lr=0.0003"))
+    groups = group_runs(load_run(run) for run in [*runs, longer])
+    assert sorted(len(members) for members in groups.values()) == [1, 2]
+    changed = next(key for key in groups if key.changes)
+    assert changed.changes == ("embedding.epochs=8", "ppo.lr=0.0003") and changed.preset_label == "smoke +2 settings"
+    table = write_report([*runs, longer], tmp_path / "report").markdown.read_text()
+    assert "| `embedding.epochs=8`<br>`ppo.lr=0.0003` | reference | 1 |" in table
 
 
 def test_report_writes_every_figure_as_png_and_svg(runs, tmp_path):
