@@ -43,8 +43,13 @@ class EmbeddingConfig(Section):
     """Size of the action latent c (the embedding the policy sees), and of random embeddings."""
     instance_dim: PositiveInt = 16
     """Size of the per-sample latent z."""
+    encoder: Literal["lstm", "mlp"] = "lstm"
+    """The trajectory encoder: the reference's two-layer bidirectional LSTM over the steps, or an
+    MLP over the whole trajectory, its steps side by side (beyond the reference: fixed-length
+    trajectories, which every env's datasets are, at a fraction of the LSTM's cost on a CPU;
+    docs/gridworld.md measures it)."""
     encoder_dim: PositiveInt = 64
-    """Hidden size of the bidirectional LSTM trajectory encoder."""
+    """Hidden size of the trajectory encoder (each direction of the LSTM's)."""
     hidden_dim: PositiveInt = 64
     """Width of the instance networks and the decoder."""
     statistic_dim: PositiveInt = 128

@@ -31,7 +31,7 @@ import torch
 
 from actgen.config import load_config
 from actgen.datasets import ActionDataset
-from actgen.embedding.pipeline import make_model
+from actgen.embedding.pipeline import make_model, trajectory_steps
 from actgen.embedding.quality import linear_probe_r2, nearest_neighbour_agreement
 from actgen.embedding.train import EmbedderTrainer
 from actgen.envs.gridworld import datasets
@@ -87,8 +87,9 @@ def main() -> None:
     dataset = datasets.generate_datasets(run.gridworld.dataset, run.seed, args.data / f"seed{run.seed}", progress=False)
     torch.manual_seed(run.seed)
     config = run.embedding
-    model = make_model(run, SUITE.sample_codec(run, dataset, splits.train))
     data = torch.from_numpy(dataset.gather(splits.train))
+    codec = SUITE.sample_codec(run, dataset, splits.train)
+    model = make_model(run, codec, trajectory_steps(codec, data))
     every = args.every or config.epochs
     seconds = 0.0
     with tempfile.TemporaryDirectory() as scratch:

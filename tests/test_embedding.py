@@ -13,7 +13,7 @@ from actgen.config import EmbeddingConfig
 from actgen.embedding.clusters import equal_size_clusters
 from actgen.embedding.codecs import GaussianDisplacements, GaussianFeatures, GaussianMoves
 from actgen.embedding.hvae import ElboTerms, HierarchicalVAE, TrajectoryDecoder
-from actgen.embedding.networks import GaussianLayer
+from actgen.embedding.networks import FlatTrajectoryEncoder, GaussianLayer
 from actgen.embedding.table import EmbeddingTable
 from actgen.embedding.train import EmbedderTrainer, kl_weight
 from actgen.envs.gridworld.suite import ground_truth_features
@@ -32,16 +32,17 @@ def straight_line_datasets(seed: int = 0) -> torch.Tensor:
     return torch.from_numpy(starts + moves[:, None, None, :] * steps).float()
 
 
-def small_hvae(seed: int = 0) -> HierarchicalVAE:
+def small_hvae(seed: int = 0, encoder: str = "lstm") -> HierarchicalVAE:
     torch.manual_seed(seed)
     centre = np.full(2, (GRID - 1) / 2, dtype=np.float32)
-    return HierarchicalVAE(GaussianFeatures(centre, centre), action_dim=4, instance_dim=4, encoder_dim=16, hidden_dim=16, statistic_dim=16)
+    return HierarchicalVAE(GaussianFeatures(centre, centre), action_dim=4, instance_dim=4, encoder_dim=16, hidden_dim=16, statistic_dim=16,
+                           encoder=encoder, steps=STEPS)
 
 
-@pytest.mark.parametrize("optimizer", ["radam", "adam"])
-def test_hvae_loss_falls_on_a_tiny_dataset(tmp_path, optimizer):
+@pytest.mark.parametrize("optimizer, encoder", [("radam", "lstm"), ("adam", "lstm"), ("adam", "mlp")])
+def test_hvae_loss_falls_on_a_tiny_dataset(tmp_path, optimizer, encoder):
     data = straight_line_datasets()
-    model = small_hvae()
+    model = small_hvae(encoder=encoder)
     config = EmbeddingConfig(epochs=150, lr=5e-3, batch_actions=ACTIONS, samples_per_action=SAMPLES, action_dim=4, ema_decay=0.0,
                              optimizer=optimizer, kl_warmup_batches=50)
 
@@ -54,6 +55,20 @@ def test_hvae_loss_falls_on_a_tiny_dataset(tmp_path, optimizer):
     EmbedderTrainer(model, data, config, hierarchical=True, seed=0, checkpoint=tmp_path / "checkpoint.pt", fingerprint="test").run(progress=False)
     after = loss()
     assert after < 0.5 * before, (before, after)  # 101 -> 46 here
+
+
+def test_the_flat_encoder_reads_the_steps_in_order_and_only_its_own_length():
+    encoder = FlatTrajectoryEncoder(features=2, steps=3, hidden=8)
+    steps = torch.tensor([[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]])
+    first = encoder.net[0]
+    with torch.no_grad():
+        first.weight.zero_()
+        first.weight[0, 2], first.weight[0, 4] = -1.0, 1.0  # feature 0 = x2 - x1, the second move's x
+    assert float(first(steps.flatten(-2))[0, 0]) == 0.0
+    assert float(first(steps.flip(-2).flatten(-2))[0, 0]) == -1.0  # the same steps reversed: another move
+    assert encoder(steps).shape == (1, 8)
+    with pytest.raises(ValueError, match="reads 3 steps, got 4"):
+        encoder(torch.zeros(1, 4, 2))
 
 
 def test_the_kl_weight_rises_linearly_over_the_warmup_and_the_loss_scales_only_the_kl():

@@ -147,7 +147,7 @@ def test_the_same_settings_resume_and_other_settings_are_refused_with_what_diffe
         run.prepare(load_config("gridworld", "local"))
     message = str(refusal.value)
     assert "holds a run with other settings" in message and "--restart" in message and "\n" not in message
-    assert 'preset: "smoke" -> "local"' in message and "embedding.epochs: 4 -> 1024" in message and "and 14 more" in message
+    assert 'preset: "smoke" -> "local"' in message and "embedding.epochs: 4 -> 2048" in message and "and 15 more" in message
     assert run.config.read_bytes() == saved
 
 

@@ -22,8 +22,8 @@ from actgen.embedding.networks import (
     GaussianLayer,
     GlobalBatchNorm,
     ResidualMLP,
-    TrajectoryEncoder,
     gaussian_kl,
+    make_encoder,
     relu_linear,
     reparameterise,
 )
@@ -130,11 +130,11 @@ class InstanceNetwork(nn.Module):
 
 class HierarchicalVAE(nn.Module):
     def __init__(self, codec: SampleCodec, action_dim: int, instance_dim: int, encoder_dim: int, hidden_dim: int, statistic_dim: int,
-                 latent_batch_norm: bool = False, decoder_predicts_change: bool = False):
+                 latent_batch_norm: bool = False, decoder_predicts_change: bool = False, encoder: str = "lstm", steps: int | None = None):
         super().__init__()
         self.codec = codec
         self.action_dim = action_dim
-        self.encoder = TrajectoryEncoder(codec.features, encoder_dim)
+        self.encoder = make_encoder(encoder, codec.features, encoder_dim, steps)
         self.statistic = StatisticNetwork(encoder_dim, statistic_dim, action_dim, latent_batch_norm)
         self.posterior = InstanceNetwork(encoder_dim + action_dim, hidden_dim, instance_dim, latent_batch_norm)
         self.prior = InstanceNetwork(action_dim, hidden_dim, instance_dim, latent_batch_norm)

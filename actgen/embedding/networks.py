@@ -44,6 +44,34 @@ class TrajectoryEncoder(nn.Module):
         return output.view(*output.shape[:2], 2, self.hidden).mean(dim=(1, 2))
 
 
+class FlatTrajectoryEncoder(nn.Module):
+    """An MLP over a whole fixed-length trajectory, its steps side by side: the order of the steps
+    and the differences between them are linear functions of its input, and it costs a small
+    fraction of the LSTM's pass on a CPU (`embedding.encoder = "mlp"`, beyond the reference)."""
+
+    def __init__(self, features: int, steps: int, hidden: int):
+        super().__init__()
+        self.steps = steps
+        self.net = nn.Sequential(relu_linear(steps * features, hidden), nn.ReLU(), ResidualMLP(hidden, 2))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """[N, T, F] trajectories, T the encoder's steps, to [N, hidden] features."""
+        if x.shape[-2] != self.steps:
+            raise ValueError(f"the flat trajectory encoder reads {self.steps} steps, got {x.shape[-2]}")
+        return self.net(x.flatten(-2))
+
+
+def make_encoder(kind: str, features: int, hidden: int, steps: int | None) -> nn.Module:
+    """The trajectory encoder `kind` names (`embedding.encoder`): "lstm" or "mlp" (which needs `steps`)."""
+    if kind == "lstm":
+        return TrajectoryEncoder(features, hidden)
+    if kind == "mlp":
+        if steps is None:
+            raise ValueError("the flat trajectory encoder needs the trajectories' length")
+        return FlatTrajectoryEncoder(features, steps, hidden)
+    raise ValueError(f"unknown trajectory encoder {kind!r}")
+
+
 class GlobalBatchNorm(nn.Module):
     """A batch norm of every element of its input as one channel: one mean, one variance and one
     affine pair for the whole tensor (the reference's `BatchNorm1d(1)` after its latents' layers).

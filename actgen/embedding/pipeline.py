@@ -111,9 +111,11 @@ def _learn(run: RunConfig, suite: ActionSource, dataset: ActionDataset, splits: 
     config = run.embedding
     device = resolve_device(config.device)
     torch.manual_seed(run.seed)
-    model = make_model(run, suite.sample_codec(run, dataset, splits.train)).to(device)
+    data = torch.from_numpy(dataset.gather(splits.train))
+    codec = suite.sample_codec(run, dataset, splits.train)
+    model = make_model(run, codec, trajectory_steps(codec, data)).to(device)
     fingerprint = _fingerprint(run, dataset)
-    data = torch.from_numpy(dataset.gather(splits.train)).to(device)
+    data = data.to(device)
     trainer = EmbedderTrainer(
         model, data, config, hierarchical=config.method == "hvae", seed=run.seed,
         checkpoint=files.embedder_checkpoint, fingerprint=fingerprint,
@@ -125,13 +127,19 @@ def _learn(run: RunConfig, suite: ActionSource, dataset: ActionDataset, splits: 
     return vectors, report
 
 
-def make_model(run: RunConfig, codec: SampleCodec) -> torch.nn.Module:
-    """The untrained embedder `run.embedding` describes, reading samples through `codec`."""
+def trajectory_steps(codec: SampleCodec, data: torch.Tensor) -> int:
+    """The steps T of the encoder's inputs [..., T, features] that `codec` makes of `data`'s
+    samples, [A actions, N samples, T steps, *step] (a one-step sample, such as a picture, is one step)."""
+    return data.shape[2] if codec.autoregressive else 1
+
+
+def make_model(run: RunConfig, codec: SampleCodec, steps: int) -> torch.nn.Module:
+    """The untrained embedder `run.embedding` describes, reading samples of `steps` steps through `codec`."""
     config = run.embedding
     if config.method == "hvae":
         return HierarchicalVAE(codec, config.action_dim, config.instance_dim, config.encoder_dim, config.hidden_dim, config.statistic_dim,
-                               config.latent_batch_norm, config.decoder_predicts_change)
-    return TrajectoryVAE(codec, config.action_dim, config.encoder_dim, config.hidden_dim, config.decoder_predicts_change)
+                               config.latent_batch_norm, config.decoder_predicts_change, config.encoder, steps)
+    return TrajectoryVAE(codec, config.action_dim, config.encoder_dim, config.hidden_dim, config.decoder_predicts_change, config.encoder, steps)
 
 
 def _fingerprint(run: RunConfig, dataset: ActionDataset) -> str:

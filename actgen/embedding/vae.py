@@ -12,14 +12,15 @@ from torch import nn
 
 from actgen.embedding.codecs import SampleCodec
 from actgen.embedding.hvae import ElboTerms, make_decoder
-from actgen.embedding.networks import TrajectoryEncoder, gaussian_kl, reparameterise
+from actgen.embedding.networks import gaussian_kl, make_encoder, reparameterise
 
 
 class TrajectoryVAE(nn.Module):
-    def __init__(self, codec: SampleCodec, latent_dim: int, encoder_dim: int, hidden_dim: int, decoder_predicts_change: bool = False):
+    def __init__(self, codec: SampleCodec, latent_dim: int, encoder_dim: int, hidden_dim: int, decoder_predicts_change: bool = False,
+                 encoder: str = "lstm", steps: int | None = None):
         super().__init__()
         self.codec = codec
-        self.encoder = TrajectoryEncoder(codec.features, encoder_dim)
+        self.encoder = make_encoder(encoder, codec.features, encoder_dim, steps)
         self.posterior = nn.Linear(encoder_dim, 2 * latent_dim)
         self.decoder = make_decoder(codec, latent_dim, hidden_dim, decoder_predicts_change)
 
