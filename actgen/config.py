@@ -405,7 +405,7 @@ def preset_changes(run: RunConfig) -> list[str]:
     preset reads now: what `--set` changed, or what the preset has changed since the run. The
     seed, OPERATIONAL_SECTIONS, HOW_RUN_FIELDS and the settings that `RunConfig.method` names
     are left out."""
-    preset = _flatten(json.loads(_reference_config(run.env, run.preset).model_dump_json(exclude={name for name in ENVS if name != run.env})))
+    preset = _flatten(json.loads(_reference_config(run.env, run.preset).to_json()))
     named = {"embedding.method", "policy.kind", "sampling.mode", *(f"{run.env}.{name}" for name in EMBEDDER_INPUT_FIELDS)}
     return [f"{key}={json.dumps(value)}" for key, value in _flatten(json.loads(run.to_json())).items()
             if key != "seed" and key not in named and key.split(".", 1)[0] not in OPERATIONAL_SECTIONS
