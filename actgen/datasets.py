@@ -12,15 +12,21 @@ Each chunk is written to a temporary name and renamed, so a chunk file is either
 absent; an interrupted generation resumes by computing only the missing chunks. Every action's
 samples come from its own random stream, `numpy.random.default_rng([seed, action_id])`, so the
 data do not depend on the chunk size or on how many workers produced them.
+
+A run's dataset directory is usually a link into the dataset cache (`DatasetCache`), so that runs
+that need the same data (another level of CREATE, a rerun) generate it once.
 """
 
 from __future__ import annotations
 
+import hashlib
 import json
 import multiprocessing
+import os
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, field
 from functools import partial
+from importlib.util import find_spec
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +39,9 @@ from actgen.stages import advance
 
 FORMAT = "actgen-action-dataset"
 FORMAT_VERSION = 1
+
+CACHE_VARIABLE = "ACTGEN_DATASET_CACHE"
+"""The environment variable naming the dataset cache's directory; "off" keeps each run's datasets in it."""
 
 ChunkFunction = Callable[[np.ndarray], np.ndarray]
 """Maps the action ids of one chunk to their samples, [len(ids), samples_per_action, *sample_shape]."""
@@ -73,6 +82,42 @@ class Manifest:
         return cls(**{**value, "sample_shape": tuple(value["sample_shape"])})
 
 
+@dataclass(frozen=True)
+class DatasetCache:
+    """Generated datasets kept for later runs, each under a key of its manifest and of the source
+    code of the package that generated it (a change to an environment's code never reuses data
+    made by the old code)."""
+
+    root: Path
+    code_digest: str
+
+    def entry(self, manifest: Manifest) -> Path:
+        key = json.dumps([manifest.to_json(), self.code_digest], sort_keys=True)
+        return self.root / f"{manifest.env}-{manifest.kind}-{hashlib.sha256(key.encode()).hexdigest()[:16]}"
+
+
+def dataset_cache(generator_package: str) -> DatasetCache | None:
+    """The cache for datasets made by `generator_package` (e.g. "actgen.envs.create"): in
+    $ACTGEN_DATASET_CACHE, else $XDG_CACHE_HOME/actgen/datasets (~/.cache/actgen/datasets);
+    None when $ACTGEN_DATASET_CACHE is "off"."""
+    configured = os.environ.get(CACHE_VARIABLE, "")
+    if configured == "off":
+        return None
+    root = Path(configured) if configured else Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "actgen" / "datasets"
+    return DatasetCache(root.expanduser(), _source_digest(generator_package))
+
+
+def _source_digest(package: str) -> str:
+    spec = find_spec(package)
+    if spec is None or not spec.submodule_search_locations:
+        raise ValueError(f"{package} is not a package")
+    directory = Path(next(iter(spec.submodule_search_locations)))
+    digest = hashlib.sha256()
+    for source in sorted(directory.rglob("*.py")):
+        digest.update(source.relative_to(directory).as_posix().encode() + b"\0" + source.read_bytes())
+    return digest.hexdigest()
+
+
 def action_rng(seed: int, action_id: int) -> np.random.Generator:
     """The random stream that produces one action's samples."""
     return np.random.default_rng([seed, int(action_id)])
@@ -84,14 +129,24 @@ def generate(
     make_chunk: ChunkFunction,
     workers: int = 1,
     progress: bool = True,
+    cache: DatasetCache | None = None,
 ) -> ActionDataset:
     """Write every missing chunk of the dataset in `directory` and return it, opened for reading.
     Progress goes to `actgen.stages` (chunks done), which may stop the work between two chunks.
+
+    With a `cache`, the dataset is generated (or found) in the cache's entry for it and
+    `directory` becomes a link to that entry, unless `directory` already holds a dataset of its
+    own, which is then completed in place.
 
     `make_chunk` must be picklable (a module-level function, or a `functools.partial` of one)
     when `workers` > 1: chunks are then computed in that many spawned processes.
     """
     directory = Path(directory)
+    if cache is not None and not (directory.is_dir() and not directory.is_symlink()):
+        entry = cache.entry(manifest)
+        generate(entry, manifest, make_chunk, workers, progress)
+        _link(directory, entry)
+        return ActionDataset(directory)
     _claim(directory, manifest)
     missing = [chunk for chunk in range(manifest.chunks) if not _chunk_is_complete(directory, manifest, chunk)]
     bar = tqdm(
@@ -180,6 +235,14 @@ def dataset_exists(directory: str | Path) -> bool:
         return False
     manifest = read_manifest(directory)
     return all(_chunk_path(directory, chunk).exists() for chunk in range(manifest.chunks))
+
+
+def _link(directory: Path, entry: Path) -> None:
+    directory.parent.mkdir(parents=True, exist_ok=True)
+    temporary = directory.with_name(f".{directory.name}.link-{os.getpid()}")
+    temporary.unlink(missing_ok=True)
+    temporary.symlink_to(entry.resolve(), target_is_directory=True)
+    os.replace(temporary, directory)
 
 
 def _claim(directory: Path, manifest: Manifest) -> None:

@@ -7,8 +7,19 @@ import itertools
 import numpy as np
 import pytest
 
+from actgen.datasets import CACHE_VARIABLE
 from actgen.envs.gridworld.dynamics import RIVER_INDICES, SIZE
 from bus_run import shared_run  # noqa: F401  (one distributed run, shared by test_faults.py and test_fuzz.py)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def session_dataset_cache(tmp_path_factory):
+    """The datasets that runs in the tests generate are cached for this session only (and the
+    processes they start inherit it), never in the user's cache."""
+    patch = pytest.MonkeyPatch()
+    patch.setenv(CACHE_VARIABLE, str(tmp_path_factory.mktemp("dataset-cache")))
+    yield
+    patch.undo()
 
 
 @pytest.fixture(scope="session")

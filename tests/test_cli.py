@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from actgen.config import load_config
-from actgen.datasets import ActionDataset
+from actgen.datasets import CACHE_VARIABLE, ActionDataset
 from actgen.runs import RunDir
 
 SMALL = ["--set", "gridworld.dataset.trajectories_per_action=16"]
@@ -87,11 +87,12 @@ def test_control_without_a_running_launcher_is_one_line(tmp_path):
     assert_one_line_error(control("stop", tmp_path), "no launcher is running", f"process {gone}", "killed")
 
 
-def test_corrupt_dataset_file(tmp_path):
+def test_corrupt_dataset_file(tmp_path, monkeypatch):
+    monkeypatch.setenv(CACHE_VARIABLE, str(tmp_path / "cache"))
     run = RunDir(tmp_path / "run")
     command = ["datasets", "--env", "gridworld", "--preset", "smoke", "--run", str(run), "--quiet", *SMALL]
     assert actgen(*command, cwd=tmp_path).returncode == 0
-    chunk = run.datasets("gridworld") / "chunk-00004.npy"
+    chunk = (run.datasets("gridworld") / "chunk-00004.npy").resolve()  # in the cache: the file to delete
     chunk.write_bytes(chunk.read_bytes()[:100])
     assert_one_line_error(actgen(*command, cwd=tmp_path), "corrupt dataset file", str(chunk))
     chunk.unlink()

@@ -7,7 +7,7 @@ import pytest
 
 from actgen.cli import main
 from actgen.config import load_config
-from actgen.datasets import ActionDataset, read_manifest
+from actgen.datasets import CACHE_VARIABLE, ActionDataset, read_manifest
 from actgen.envs.create import datasets
 from actgen.envs.create.catalog import NO_OP_ID, NUM_TOOLS, tool
 from actgen.envs.create.world import TIME_STEP
@@ -74,7 +74,8 @@ def smoke_config(**overrides):
     return load_config("create", "smoke", sets)
 
 
-def test_the_suite_writes_a_resumable_state_dataset(tmp_path):
+def test_the_suite_writes_a_resumable_state_dataset(tmp_path, monkeypatch):
+    monkeypatch.setenv(CACHE_VARIABLE, "off")
     run = smoke_config(trajectories_per_action=1, chunk_actions=600, workers=2)
     SUITE.generate_datasets(run, tmp_path, progress=False)
     dataset = SUITE.dataset(run, tmp_path)
@@ -88,6 +89,20 @@ def test_the_suite_writes_a_resumable_state_dataset(tmp_path):
     other = smoke_config(trajectories_per_action=2, chunk_actions=600)
     with pytest.raises(UserError):
         SUITE.generate_datasets(other, tmp_path, progress=False)
+
+
+def test_the_levels_share_one_cached_dataset_per_seed(tmp_path, monkeypatch):
+    monkeypatch.setenv(CACHE_VARIABLE, str(tmp_path / "cache"))
+    data = ["create.dataset.trajectories_per_action=1", "create.dataset.chunk_actions=1200"]
+    push, navigate = (load_config("create", "smoke", [*data, f"create.level={level}"]) for level in ("push", "navigate"))
+    SUITE.generate_datasets(push, tmp_path / "push", progress=False)
+    written = {path.name: path.stat().st_mtime_ns for path in (tmp_path / "cache").rglob("chunk-*.npy")}
+    SUITE.generate_datasets(navigate, tmp_path / "navigate", progress=False)
+    assert {path.name: path.stat().st_mtime_ns for path in (tmp_path / "cache").rglob("chunk-*.npy")} == written
+    assert SUITE.dataset(push, tmp_path / "push").directory.resolve() == SUITE.dataset(navigate, tmp_path / "navigate").directory.resolve()
+    other_seed = load_config("create", "smoke", data, seed=2)
+    SUITE.generate_datasets(other_seed, tmp_path / "seed-2", progress=False)
+    assert len(list((tmp_path / "cache").iterdir())) == 2
 
 
 def test_the_cli_makes_the_video_dataset_when_the_embedder_wants_video(tmp_path):

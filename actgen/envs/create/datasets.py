@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from actgen.datasets import ActionDataset, Manifest, action_rng, generate
+from actgen.datasets import ActionDataset, DatasetCache, Manifest, action_rng, generate
 from actgen.envs.create import objects
 from actgen.envs.create.catalog import NUM_TOOLS, ToolSpec, tool
 from actgen.envs.create.config import CreateDatasetConfig
@@ -170,11 +170,11 @@ def video_manifest(config: CreateDatasetConfig, seed: int) -> Manifest:
     )
 
 
-def generate_state_dataset(config: CreateDatasetConfig, seed: int, directory: Path, progress: bool = True) -> ActionDataset:
+def generate_state_dataset(config: CreateDatasetConfig, seed: int, directory: Path, progress: bool = True, cache: DatasetCache | None = None) -> ActionDataset:
     chunk = partial(state_samples, samples=config.trajectories_per_action, seed=seed)
-    return generate(directory, state_manifest(config, seed), chunk, workers=config.workers, progress=progress)
+    return generate(directory, state_manifest(config, seed), chunk, workers=config.workers, progress=progress, cache=cache)
 
 
-def generate_video_dataset(config: CreateDatasetConfig, seed: int, directory: Path, progress: bool = True) -> ActionDataset:
+def generate_video_dataset(config: CreateDatasetConfig, seed: int, directory: Path, progress: bool = True, cache: DatasetCache | None = None) -> ActionDataset:
     chunk = partial(video_samples, samples=config.video_trajectories_per_action, seed=seed, resolution=config.video_resolution)
-    return generate(directory, video_manifest(config, seed), chunk, workers=config.workers, progress=progress)
+    return generate(directory, video_manifest(config, seed), chunk, workers=config.workers, progress=progress, cache=cache)

@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 
 from actgen.config import RunConfig
-from actgen.datasets import ActionDataset
+from actgen.datasets import ActionDataset, dataset_cache
 from actgen.embedding.codecs import GaussianFeatures, MaskedVideoCodec, SampleCodec, frame_statistics
 from actgen.embedding.networks import SMALLEST_MAP
 from actgen.embedding.quality import parameter_and_type_quality
@@ -61,10 +61,10 @@ class CreateSuite(EnvSuite):
         return reference_splits(f"create_{run.create.split}")
 
     def generate_datasets(self, run: RunConfig, run_dir: Path, progress: bool = True) -> None:
-        config = run.create.dataset
-        datasets.generate_state_dataset(config, run.seed, self._dataset_dir(run_dir, "state"), progress)
+        config, cache = run.create.dataset, dataset_cache(__package__)
+        datasets.generate_state_dataset(config, run.seed, self._dataset_dir(run_dir, "state"), progress, cache)
         if run.create.embedding_input == "video":
-            datasets.generate_video_dataset(config, run.seed, self._dataset_dir(run_dir, "video"), progress)
+            datasets.generate_video_dataset(config, run.seed, self._dataset_dir(run_dir, "video"), progress, cache)
 
     def dataset(self, run: RunConfig, run_dir: Path) -> ActionDataset:
         return ActionDataset(self._dataset_dir(run_dir, run.create.embedding_input))

@@ -19,7 +19,7 @@ from actgen.envs.gridworld.dynamics import (
     NUM_ACTIONS,
     macro_moves,
 )
-from actgen.datasets import ActionDataset, Manifest, action_rng, generate
+from actgen.datasets import ActionDataset, DatasetCache, Manifest, action_rng, generate
 
 
 def manifest(config: GridDatasetConfig, seed: int) -> Manifest:
@@ -51,6 +51,6 @@ def trajectories(action_ids: np.ndarray, grid_size: int, samples: int, seed: int
     return positions.astype(np.uint8)
 
 
-def generate_datasets(config: GridDatasetConfig, seed: int, directory: Path, progress: bool = True) -> ActionDataset:
+def generate_datasets(config: GridDatasetConfig, seed: int, directory: Path, progress: bool = True, cache: DatasetCache | None = None) -> ActionDataset:
     chunk = partial(trajectories, grid_size=config.grid_size, samples=config.trajectories_per_action, seed=seed)
-    return generate(directory, manifest(config, seed), chunk, workers=config.workers, progress=progress)
+    return generate(directory, manifest(config, seed), chunk, workers=config.workers, progress=progress, cache=cache)

@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 
 from actgen.config import RunConfig
-from actgen.datasets import ActionDataset
+from actgen.datasets import ActionDataset, dataset_cache
 from actgen.embedding.codecs import GaussianDisplacements, GaussianFeatures, GaussianMoves, OneHotCoordinates, SampleCodec
 from actgen.embedding.quality import linear_probe_r2, nearest_neighbour_agreement
 from actgen.envs.action_sets import ActionSetSampler
@@ -43,7 +43,7 @@ class GridworldSuite(EnvSuite):
         return random_splits(NUM_ACTIONS, 0.5, 0.25, run.seed)
 
     def generate_datasets(self, run: RunConfig, run_dir: Path, progress: bool = True) -> None:
-        datasets.generate_datasets(run.gridworld.dataset, run.seed, self._dataset_dir(run_dir), progress)
+        datasets.generate_datasets(run.gridworld.dataset, run.seed, self._dataset_dir(run_dir), progress, dataset_cache(__package__))
 
     def dataset(self, run: RunConfig, run_dir: Path) -> ActionDataset:
         return ActionDataset(self._dataset_dir(run_dir))

@@ -15,7 +15,7 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from actgen.datasets import ActionDataset, Manifest, action_rng, generate
+from actgen.datasets import ActionDataset, DatasetCache, Manifest, action_rng, generate
 from actgen.envs.stacking.config import StackingDatasetConfig
 from actgen.envs.stacking.mjcf import single_shape_xml
 from actgen.envs.stacking.rendering import SceneRenderer, orbit_camera
@@ -70,7 +70,7 @@ def check_rendering(image_size: int) -> None:
     shape_views(np.zeros(1, dtype=np.int64), image_size, views=1, seed=0)
 
 
-def generate_datasets(config: StackingDatasetConfig, seed: int, directory: Path, progress: bool = True) -> ActionDataset:
+def generate_datasets(config: StackingDatasetConfig, seed: int, directory: Path, progress: bool = True, cache: DatasetCache | None = None) -> ActionDataset:
     check_rendering(config.image_size)
     chunk = partial(shape_views, image_size=config.image_size, views=config.views_per_shape, seed=seed)
-    return generate(directory, manifest(config, seed), chunk, workers=config.workers, progress=progress)
+    return generate(directory, manifest(config, seed), chunk, workers=config.workers, progress=progress, cache=cache)

@@ -8,7 +8,7 @@ import gymnasium as gym
 import numpy as np
 
 from actgen.config import RunConfig
-from actgen.datasets import ActionDataset
+from actgen.datasets import ActionDataset, dataset_cache
 from actgen.embedding.codecs import PictureCodec, SampleCodec, frame_statistics
 from actgen.embedding.quality import parameter_and_type_quality
 from actgen.embedding.train import check_batches_fit
@@ -115,7 +115,7 @@ class StackingSuite(EnvSuite):
         return parameter_and_type_quality(vectors, parameters, types, splits.train, splits.test)
 
     def generate_datasets(self, run: RunConfig, run_dir: Path, progress: bool = True) -> None:
-        datasets.generate_datasets(run.stacking.dataset, run.seed, self._dataset_dir(run_dir), progress)
+        datasets.generate_datasets(run.stacking.dataset, run.seed, self._dataset_dir(run_dir), progress, dataset_cache(__package__))
 
     def dataset(self, run: RunConfig, run_dir: Path) -> ActionDataset:
         return ActionDataset(self._dataset_dir(run_dir))
