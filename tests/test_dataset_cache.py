@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -90,3 +91,12 @@ def test_the_code_digest_names_the_generating_package_and_differs_between_packag
     assert grid.code_digest != create.code_digest
     with pytest.raises(ValueError, match="not a package"):
         dataset_cache("actgen.datasets")
+
+
+def test_a_link_whose_cache_entry_was_deleted_is_made_again(tmp_path):
+    cache = DatasetCache(tmp_path / "cache", code_digest="code-1")
+    directory = tmp_path / "run" / "gridworld"
+    make(directory, cache)
+    shutil.rmtree(cache.root)
+    dataset, chunks = make(directory, cache)
+    assert chunks.computed == manifest(CONFIG, SEED).chunks and dataset.num_actions == manifest(CONFIG, SEED).num_actions
