@@ -1,9 +1,10 @@
 """`EnvSuite.spec`: what the policy sees and emits, known without building an env, and equal to what the env does."""
 
+import numpy as np
 import pytest
 
 from actgen.config import load_config
-from actgen.envs.action_sets import UniformSets
+from actgen.envs.action_sets import UniformSets, training_sampler
 from actgen.envs.create.env import CreateEnv, state_vector
 from actgen.envs.create.levels import LEVELS
 from actgen.envs.registry import ENVS
@@ -34,6 +35,20 @@ def test_the_spec_describes_the_env_the_suite_builds(env, overrides):
         assert spec.head == vector.head
         assert (spec.name, spec.metric, spec.num_actions) == (env, suite.metric, suite.num_actions)
         assert (spec.set_size, spec.eval_set_size) == (run.sampling.set_size, run.sampling.eval_set_size) == (vector.set_size, run.sampling.eval_set_size)
+    finally:
+        vector.close()
+
+
+@pytest.mark.parametrize(("env", "overrides"), VARIANTS[:3], ids=[env for env, _ in VARIANTS[:3]])
+def test_under_fixed_sampling_the_spec_trains_with_the_whole_training_split(env, overrides):
+    run = load_config(env, "smoke", [*overrides, "sampling.mode=fixed"])
+    suite = get_suite(env)
+    train = suite.splits(run).train
+    sampler = training_sampler("fixed", train, np.zeros(len(train), dtype=np.int64), run.sampling.set_size, run.sampling.cluster_fraction)
+    vector = suite.make_vector_env(run, 1, sampler)
+    try:
+        vector.reset(seed=0)
+        assert suite.spec(run).set_size == vector.set_size == len(train) != run.sampling.set_size
     finally:
         vector.close()
 

@@ -41,7 +41,11 @@ class EnvSuite(ABC):
     def spec(self, run: RunConfig) -> EnvSpec:
         """What the policy sees and emits in this env as `run` configures it."""
         return EnvSpec(self.name, self.metric, self.num_actions, self.observation_space(run), self.head,
-                       run.sampling.set_size, run.sampling.eval_set_size, self.observed_actions(run))
+                       self.training_set_size(run), run.sampling.eval_set_size, self.observed_actions(run))
+
+    def training_set_size(self, run: RunConfig) -> int:
+        """Available actions in a training episode: the whole training split under "fixed" sampling."""
+        return len(self.splits(run).train) if run.sampling.mode == "fixed" else run.sampling.set_size
 
     def observed_actions(self, run: RunConfig) -> int:
         """How many action ids end each observation (`EnvSpec.observed_actions`)."""
