@@ -143,11 +143,12 @@ def test_the_same_settings_resume_and_other_settings_are_refused_with_what_diffe
     run = RunDir(tmp_path / "run").prepare(load_config("gridworld", "smoke"))
     saved = run.config.read_bytes()
     run.prepare(load_config("gridworld", "smoke"))  # the same command again: a resume
+    local = load_config("gridworld", "local")
     with pytest.raises(UserError) as refusal:
-        run.prepare(load_config("gridworld", "local"))
+        run.prepare(local)
     message = str(refusal.value)
     assert "holds a run with other settings" in message and "--restart" in message and "\n" not in message
-    assert 'preset: "smoke" -> "local"' in message and "embedding.epochs: 4 -> 2048" in message and "and 15 more" in message
+    assert 'preset: "smoke" -> "local"' in message and f"embedding.epochs: 4 -> {local.embedding.epochs}" in message and "and 15 more" in message
     assert run.config.read_bytes() == saved
 
 
