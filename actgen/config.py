@@ -400,6 +400,22 @@ HOW_RUN_FIELDS = ("device", "torch_threads")
 """Field names, in any section, that say where and on how many threads a part runs, not what it computes."""
 
 
+EMBEDDING_PROGRESS_FIELDS = ("checkpoint_every",)
+"""Fields of the embedding section that say how its training is saved, not what it learns."""
+
+
+def embedding_changes(source: RunConfig, new: RunConfig) -> list[str]:
+    """`key: source -> new` for every setting that the embeddings of `source` depend on and that
+    `new` has otherwise: the seed, the env and its section, and the embedding section (how and
+    where it runs left out); empty when `new` may use the embeddings `source` built."""
+    old_values, new_values = _flatten(json.loads(source.to_json())), _flatten(json.loads(new.to_json()))
+    depends = {"seed", "env", "embedding", source.env, new.env}
+    keys = [key for key in {**old_values, **new_values} if key.split(".", 1)[0] in depends
+            and key.rsplit(".", 1)[-1] not in (*HOW_RUN_FIELDS, *EMBEDDING_PROGRESS_FIELDS)]
+    return [f"{key}: {_shown(old_values.get(key))} -> {_shown(new_values.get(key))}"
+            for key in keys if old_values.get(key) != new_values.get(key)]
+
+
 def preset_changes(run: RunConfig) -> list[str]:
     """`key=value` (dotted keys) for every setting that `run` has other than its preset as the
     preset reads now: what `--set` changed, or what the preset has changed since the run. The

@@ -113,6 +113,8 @@ class RunSummary:
     """Bounds of each split's per-episode 95% interval."""
     env_steps: int
     run_wall_s: float | None
+    embedder_reused_s: float | None
+    """The seconds another run's embedder took, when this run used its embeddings (not in run_wall_s)."""
     curve: list[tuple[int, float]]
     """(env steps, validation score) of every validation during training, in order."""
 
@@ -138,7 +140,8 @@ def load_run(path: str | os.PathLike) -> RunSummary:
         # results.json from before the intervals' bounds were written: the symmetric interval
         low=results.get("ci95_low") or {split: results["score"][split] - half[split] for split in SPLIT_NAMES},
         high=results.get("ci95_high") or {split: results["score"][split] + half[split] for split in SPLIT_NAMES},
-        env_steps=int(results["env_steps"]), run_wall_s=results.get("run_wall_s"), curve=validation_curve(run))
+        env_steps=int(results["env_steps"]), run_wall_s=results.get("run_wall_s"),
+        embedder_reused_s=(results.get("embeddings_from") or {}).get("wall_seconds"), curve=validation_curve(run))
 
 
 def validation_curve(run: RunDir) -> list[tuple[int, float]]:
@@ -223,7 +226,7 @@ def markdown_table(groups: dict[GroupKey, list[RunSummary]], targets: dict[str, 
         paper = [_number(paper_value(targets, key, split)) for split in ("test", "train")]
         for run in runs:
             cells = [f"{run.score[split]:.3f} [{run.low[split]:.3f}, {run.high[split]:.3f}]" for split, _ in SPLIT_COLUMNS]
-            lines.append(_row(key, str(run.seed), f"{run.env_steps:,}", _duration(run.run_wall_s), cells, paper if len(runs) == 1 else ["", ""]))
+            lines.append(_row(key, str(run.seed), f"{run.env_steps:,}", _wall(run), cells, paper if len(runs) == 1 else ["", ""]))
         if len(runs) > 1:
             cells = [_spread_cell(across_seeds([run.score[split] for run in runs])) for split, _ in SPLIT_COLUMNS]
             lines.append(_row(key, f"mean of {len(runs)}", "", "", cells, paper))
@@ -241,6 +244,12 @@ def _spread_cell(spread: SeedSpread) -> str:
 
 def _number(value: float | None) -> str:
     return "" if value is None else f"{value:g}"
+
+
+def _wall(run: RunSummary) -> str:
+    if run.embedder_reused_s is None:
+        return _duration(run.run_wall_s)
+    return f"{_duration(run.run_wall_s)} + {_duration(run.embedder_reused_s)} (embedder of another run)"
 
 
 def _duration(seconds: float | None) -> str:

@@ -12,7 +12,7 @@ import numpy as np
 import safetensors.numpy
 from safetensors import safe_open
 
-from actgen.config import RunConfig, config_summary, load_saved_config, setting_changes
+from actgen.config import RunConfig, config_summary, embedding_changes, load_saved_config, setting_changes
 from actgen.errors import UserError
 from actgen.fileio import atomic_write_bytes, atomic_write_json, ensure_writable_dir
 
@@ -197,6 +197,62 @@ class RunDir:
             else:
                 output.unlink(missing_ok=True)
 
+    def adopt_embeddings(self, source: str | os.PathLike) -> None:
+        """Give this run the finished embeddings of the run in `source`, with the datasets, splits
+        and embedder they came from, so that its embedder stage loads them instead of training
+        again: to compare policies (baselines, ablations) over the same embeddings. This run's
+        config must be saved (`prepare`) and agree with the source's on every setting the
+        embeddings depend on (`actgen.config.embedding_changes`). The copied
+        `embedding_quality.json` names the source ("adopted_from"). Adopting the same source
+        again (a resumed run) does nothing."""
+        source = RunDir(source)
+        config = self.read_config()
+        if not config.embedding.learned:
+            raise UserError(f"--embeddings-from reuses a trained embedder; {config.embedding.method} embeddings are made afresh in seconds by every run")
+        if not (source.embeddings.exists() and source.embedder_description.exists() and source.embedding_quality.exists()):
+            raise UserError(f"{source.path} has no finished embeddings: run its embedder first (actgen embed --run {source.path} ...)")
+        changes = embedding_changes(source.read_config(), config)
+        if changes:
+            raise UserError(f"the embeddings in {source.path} were built with other settings ({'; '.join(changes[:MAX_CHANGES_SHOWN])}): "
+                            "give this run the same seed, env and embedding settings")
+        if self.embeddings.exists():
+            if self._adopted_from() == str(source.path.resolve()):
+                return
+            raise UserError(f"{self.path} already has its own embeddings: add --restart to replace them with those of {source.path}")
+        self._copy_embedding_inputs(source)
+        quality = json.loads(source.embedding_quality.read_text())
+        atomic_write_json(self.embedding_quality, {**quality, "adopted_from": str(source.path.resolve())})
+        # Last: the embedder stage takes a run with embeddings and an embedder description as finished.
+        atomic_write_bytes(self.embeddings, source.embeddings.read_bytes())
+
+    def adopted_embeddings(self) -> dict[str, Any] | None:
+        """Where this run's embeddings came from if `adopt_embeddings` gave them: the source run
+        ("run") and the seconds its embedder stage took ("wall_seconds"); None otherwise."""
+        if self._adopted_from() is None:
+            return None
+        quality = json.loads(self.embedding_quality.read_text())
+        return {"run": quality["adopted_from"], "wall_seconds": quality.get("wall_seconds")}
+
+    def _adopted_from(self) -> str | None:
+        try:
+            return json.loads(self.embedding_quality.read_text()).get("adopted_from")
+        except (OSError, ValueError):
+            return None
+
+    def _copy_embedding_inputs(self, source: RunDir) -> None:
+        """The source's datasets (links into the dataset cache stay links; files are hard-linked
+        where the file system allows), splits and trained embedder (without its training state)."""
+        staging = self.path / f".{self.datasets_dir.name}.adopting"
+        shutil.rmtree(staging, ignore_errors=True)
+        shutil.copytree(source.datasets_dir, staging, symlinks=True, copy_function=_link_or_copy)
+        if self.datasets_dir.is_dir() and not self.datasets_dir.is_symlink():
+            shutil.rmtree(self.datasets_dir)
+        staging.rename(self.datasets_dir)
+        atomic_write_bytes(self.splits, source.splits.read_bytes())
+        self.embedder_dir.mkdir(exist_ok=True)
+        for path in (source.embedder_model, source.embedder_description):
+            atomic_write_bytes(self.embedder_dir / path.name, path.read_bytes())
+
     def read_config(self) -> RunConfig:
         return load_saved_config(self.config)
 
@@ -273,6 +329,13 @@ class RunDir:
         if not _process_exists(pid):
             raise UserError(f"no launcher is running {self.path}: process {pid} of {path} is gone (the launcher was killed)")
         return endpoint, run_id
+
+
+def _link_or_copy(source: str, destination: str) -> None:
+    try:
+        os.link(source, destination)
+    except OSError:
+        shutil.copy2(source, destination)
 
 
 def _process_exists(pid: int) -> bool:

@@ -110,6 +110,14 @@ def test_report_table_holds_each_seed_their_mean_and_the_papers_numbers(runs, tm
     assert load_targets()["source"] in table
 
 
+def test_a_run_on_another_runs_embeddings_shows_their_time_beside_its_own(runs, tmp_path):
+    results = runs[1].read_results()
+    runs[1].write_results({**results, "embeddings_from": {"run": str(runs[0].path), "wall_seconds": 676.4}})
+    rows = [line for line in write_report(runs, tmp_path / "report").markdown.read_text().splitlines() if line.startswith("| gridworld |")]
+    walls = [[cell.strip() for cell in row.strip("|").split("|")][7] for row in rows]
+    assert walls == ["1 min 35 s", "1 min 35 s + 11 min 16 s (embedder of another run)", ""]
+
+
 def test_a_run_with_settings_other_than_its_presets_is_a_group_of_its_own(runs, tmp_path):
     """Same method, preset and split, but more HVAE epochs: not averaged with the preset's runs,
     and the table names the setting (the seeds' numbers stay apart too)."""

@@ -62,6 +62,9 @@ def _parser() -> argparse.ArgumentParser:
                         "such as rerun+http://127.0.0.1:9876/proxy (default: start one where there is a display)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override one config field, such as --set ppo.lr=3e-4 (repeatable)")
+    parser.add_argument("--embeddings-from", type=Path, default=None, metavar="RUN_DIR",
+                        help="use the finished embeddings of another run (same seed, env and embedding settings) "
+                             "instead of training the embedder: to compare policies over the same embeddings")
     parser.add_argument("--restart", action="store_true", help=RESTART_HELP)
     parser.add_argument("--quiet", action="store_true", help="no progress bars")
     return parser
@@ -96,6 +99,9 @@ def main(argv: list[str] | None = None) -> int:
             run.record.rerun_url = args.rerun_url
         path = run_directory(args.run, Path("runs") / f"{run.env}-{run.preset}-s{run.seed}")
         run_dir = RunDir(path).prepare(run, restart=args.restart, announce=True)
+        if args.embeddings_from is not None:
+            run_dir.adopt_embeddings(run_directory(args.embeddings_from, Path()))
+            print(f"actgen: embeddings from {run_dir.adopted_embeddings()['run']} (their embedder's time is not in this run's)", flush=True)
         print(f"actgen: {run.env} / {run.preset} / seed {run.seed}, {run.actor.actors} actors, "
               f"{'in-process' if args.in_process else 'sync' if run.learner.sync else 'distributed'}; run directory {run_dir}", flush=True)
         results = Launcher(run, run_dir, in_process=args.in_process, quiet=args.quiet, record=not args.no_record, view=not args.no_view).start()

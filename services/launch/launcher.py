@@ -128,9 +128,14 @@ class Launcher:
     def add_run_wall_time(self, started: float) -> dict:
         """Add to results.json "run_wall_s": the seconds from this launch (`started`, epoch seconds)
         to results.json being written, so every stage this launch ran (datasets, embedder,
-        training, evaluation); the evaluator's own "wall_s" cannot see the stages before it."""
+        training, evaluation); the evaluator's own "wall_s" cannot see the stages before it. A run
+        whose embeddings came from another run (`RunDir.adopt_embeddings`) says so in
+        "embeddings_from", with the seconds their embedder took there."""
         results = self.run_dir.read_results()
         results["run_wall_s"] = round(self.run_dir.results.stat().st_mtime - started, 1)
+        adopted = self.run_dir.adopted_embeddings()
+        if adopted is not None:
+            results["embeddings_from"] = adopted
         self.run_dir.write_results(results)
         return results
 
@@ -325,7 +330,8 @@ class ThreadRunner:
 
 def results_table(results: dict) -> str:
     """The final scores as the console shows them: each split's score, its 95% interval (Wilson's
-    for a success rate, not centred on the score) and its episodes; the whole run's wall time."""
+    for a success rate, not centred on the score) and its episodes; the whole run's wall time (and
+    where its embeddings came from, when another run built them)."""
     wall = results["run_wall_s"]
     lines = [
         f"{results['env']} / {results['config']} / seed {results['seed']} / {results['method']}: {results['metric']} "
@@ -335,5 +341,8 @@ def results_table(results: dict) -> str:
     for split in ("train", "val", "test"):
         low, high = results["ci95_low"][split], results["ci95_high"][split]
         lines.append(f"  {split:6s} {results['score'][split]:7.3f}  {f'[{low:.3f}, {high:.3f}]':>24s} {results['episodes'][split]:9d}")
+    adopted = results.get("embeddings_from")
+    if adopted:
+        lines.append(f"  embeddings from {adopted['run']}: their embedder's {adopted['wall_seconds']:.0f} s are not in the {wall:.0f} s")
     return "\n".join(lines)
 
