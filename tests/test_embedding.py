@@ -64,8 +64,9 @@ def test_the_flat_encoder_reads_the_steps_in_order_and_only_its_own_length():
     with torch.no_grad():
         first.weight.zero_()
         first.weight[0, 2], first.weight[0, 4] = -1.0, 1.0  # feature 0 = x2 - x1, the second move's x
-    assert float(first(steps.flatten(-2))[0, 0]) == 0.0
-    assert float(first(steps.flip(-2).flatten(-2))[0, 0]) == -1.0  # the same steps reversed: another move
+    with torch.no_grad():
+        assert float(first(steps.flatten(-2))[0, 0]) == 0.0
+        assert float(first(steps.flip(-2).flatten(-2))[0, 0]) == -1.0  # the same steps reversed: another move
     assert encoder(steps).shape == (1, 8)
     with pytest.raises(ValueError, match="reads 3 steps, got 4"):
         encoder(torch.zeros(1, 4, 2))
