@@ -57,6 +57,26 @@ def test_hvae_loss_falls_on_a_tiny_dataset(tmp_path, optimizer, encoder):
     assert after < 0.5 * before, (before, after)  # 101 -> 46 here
 
 
+def test_a_hierarchical_batch_holds_distinct_samples_of_each_chosen_action_only(tmp_path):
+    """Each sample is labelled (action, sample index): a batch item is `samples_per_action`
+    different samples of one action, and over many batches every sample of it is drawn."""
+    actions, samples, count = 4, 12, 5
+    labels = torch.stack(torch.meshgrid(torch.arange(actions), torch.arange(samples), indexing="ij"), dim=-1).float()[:, :, None, :]
+    config = EmbeddingConfig(batch_actions=2, samples_per_action=count)
+    trainer = EmbedderTrainer(torch.nn.Linear(1, 1), labels, config, hierarchical=True, seed=0, checkpoint=tmp_path / "c.pt", fingerprint="test")
+    drawn = {action: set() for action in range(actions)}
+    for _ in range(50):
+        chosen = torch.tensor([1, 3])
+        batch = trainer._batch(chosen)
+        assert batch.shape == (2, count, 1, 2)
+        for item, action in zip(batch, chosen.tolist()):
+            assert item[:, 0, 0].eq(action).all()
+            indices = item[:, 0, 1].long().tolist()
+            assert len(set(indices)) == count
+            drawn[action].update(indices)
+    assert drawn[1] == drawn[3] == set(range(samples)) and drawn[0] == drawn[2] == set()
+
+
 def test_the_flat_encoder_reads_the_steps_in_order_and_only_its_own_length():
     encoder = FlatTrajectoryEncoder(features=2, steps=3, hidden=8)
     steps = torch.tensor([[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0]]])

@@ -143,8 +143,9 @@ class EmbedderTrainer:
         samples_per_action = self.data.shape[1]
         count = self.config.samples_per_action
         if self.hierarchical:
+            # The `count` smallest of uniform keys, in order: argsort's first `count`, without the full sort.
             keys = torch.rand(len(actions), samples_per_action, generator=self.generator, device=self.data.device)
-            samples = keys.argsort(dim=1)[:, :count]
+            samples = keys.topk(count, dim=1, largest=False).indices
             return self.data[actions[:, None], samples]
         total = len(actions) * count
         any_action = torch.randint(self.data.shape[0], (total,), generator=self.generator, device=self.data.device)
