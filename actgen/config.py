@@ -12,6 +12,7 @@ import difflib
 import functools
 import json
 import tomllib
+from collections.abc import Callable
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal, get_args
@@ -390,10 +391,14 @@ computes: a run may resume with other values of them."""
 def setting_changes(saved: RunConfig, new: RunConfig) -> list[str]:
     """`key: old -> new` (dotted keys) for every setting outside OPERATIONAL_SECTIONS that differs
     between `saved` and `new`."""
-    old_values, new_values = _flatten(json.loads(saved.to_json())), _flatten(json.loads(new.to_json()))
-    keys = [key for key in {**old_values, **new_values} if key.split(".", 1)[0] not in OPERATIONAL_SECTIONS]
+    return _changes(saved, new, lambda key: key.split(".", 1)[0] not in OPERATIONAL_SECTIONS)
+
+
+def _changes(old: RunConfig, new: RunConfig, counts: Callable[[str], bool]) -> list[str]:
+    """`key: old -> new` for every dotted key that `counts` and whose value differs."""
+    old_values, new_values = _flatten(json.loads(old.to_json())), _flatten(json.loads(new.to_json()))
     return [f"{key}: {_shown(old_values.get(key))} -> {_shown(new_values.get(key))}"
-            for key in keys if old_values.get(key) != new_values.get(key)]
+            for key in {**old_values, **new_values} if counts(key) and old_values.get(key) != new_values.get(key)]
 
 
 HOW_RUN_FIELDS = ("device", "torch_threads")
@@ -408,12 +413,9 @@ def embedding_changes(source: RunConfig, new: RunConfig) -> list[str]:
     """`key: source -> new` for every setting that the embeddings of `source` depend on and that
     `new` has otherwise: the seed, the env and its section, and the embedding section (how and
     where it runs left out); empty when `new` may use the embeddings `source` built."""
-    old_values, new_values = _flatten(json.loads(source.to_json())), _flatten(json.loads(new.to_json()))
     depends = {"seed", "env", "embedding", source.env, new.env}
-    keys = [key for key in {**old_values, **new_values} if key.split(".", 1)[0] in depends
-            and key.rsplit(".", 1)[-1] not in (*HOW_RUN_FIELDS, *EMBEDDING_PROGRESS_FIELDS)]
-    return [f"{key}: {_shown(old_values.get(key))} -> {_shown(new_values.get(key))}"
-            for key in keys if old_values.get(key) != new_values.get(key)]
+    return _changes(source, new, lambda key: key.split(".", 1)[0] in depends
+                    and key.rsplit(".", 1)[-1] not in (*HOW_RUN_FIELDS, *EMBEDDING_PROGRESS_FIELDS))
 
 
 def preset_changes(run: RunConfig) -> list[str]:
