@@ -216,7 +216,7 @@ class RunDir:
             raise UserError(f"the embeddings in {source.path} were built with other settings ({'; '.join(changes[:MAX_CHANGES_SHOWN])}): "
                             "give this run the same seed, env and embedding settings")
         if self.embeddings.exists():
-            if self._adopted_from() == str(source.path.resolve()):
+            if (self.adopted_embeddings() or {}).get("run") == str(source.path.resolve()):
                 return
             raise UserError(f"{self.path} already has its own embeddings: add --restart to replace them with those of {source.path}")
         self._copy_embedding_inputs(source)
@@ -228,16 +228,13 @@ class RunDir:
     def adopted_embeddings(self) -> dict[str, Any] | None:
         """Where this run's embeddings came from if `adopt_embeddings` gave them: the source run
         ("run") and the seconds its embedder stage took ("wall_seconds"); None otherwise."""
-        if self._adopted_from() is None:
-            return None
-        quality = json.loads(self.embedding_quality.read_text())
-        return {"run": quality["adopted_from"], "wall_seconds": quality.get("wall_seconds")}
-
-    def _adopted_from(self) -> str | None:
         try:
-            return json.loads(self.embedding_quality.read_text()).get("adopted_from")
+            quality = json.loads(self.embedding_quality.read_text())
         except (OSError, ValueError):
             return None
+        if "adopted_from" not in quality:
+            return None
+        return {"run": quality["adopted_from"], "wall_seconds": quality.get("wall_seconds")}
 
     def _copy_embedding_inputs(self, source: RunDir) -> None:
         """The source's datasets (links into the dataset cache stay links; files are hard-linked
