@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from k_means_constrained import KMeansConstrained
 
 from actgen.config import EmbeddingConfig
 from actgen.embedding.clusters import equal_size_clusters
@@ -161,6 +162,22 @@ def test_clusters_have_sizes_equal_within_one_and_find_separated_groups():
     np.testing.assert_array_equal(odd, equal_size_clusters(uneven, 10, seed=0))  # seeded
     with pytest.raises(ValueError):
         equal_size_clusters(vectors, 0, seed=0)
+
+
+def within_cluster_squares(vectors: np.ndarray, labels: np.ndarray) -> float:
+    return float(sum(((vectors[labels == c] - vectors[labels == c].mean(axis=0)) ** 2).sum() for c in np.unique(labels)))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_clusters_are_as_tight_as_the_constrained_librarys_own_ten_starts(seed):
+    vectors = np.random.default_rng(seed).normal(size=(300, 16))
+    library = KMeansConstrained(n_clusters=10, size_min=30, size_max=30, random_state=seed).fit(vectors)
+    ours = within_cluster_squares(vectors, equal_size_clusters(vectors, 10, seed))
+    assert ours == pytest.approx(library.inertia_, rel=0.02)
+
+
+def test_identical_vectors_still_make_equal_clusters():
+    assert np.bincount(equal_size_clusters(np.ones((50, 4)), 5, seed=0)).tolist() == [10] * 5
 
 
 def test_embeddings_file_holds_ids_vectors_split_and_clusters_of_training_actions(tmp_path):

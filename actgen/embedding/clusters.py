@@ -2,8 +2,21 @@
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from k_means_constrained import KMeansConstrained
+from sklearn.cluster import KMeans
+from sklearn.exceptions import ConvergenceWarning
+
+UNCONSTRAINED_STARTS = 10
+"""k-means++ starts of the unconstrained k-means whose best centres the balanced one starts from."""
+
+BALANCED_ITERATIONS = 100
+"""At most this many balanced assignments (each a min-cost flow). Started from the unconstrained
+centres, real embeddings converge in 2 to 35 (grid world, 5,000 Gaussian vectors); the near-equal
+vectors of an untrained embedder trade ties forever and would run all of the library's 300, each of
+its 10 starts (a minute for CREATE's 1,098 training tools)."""
 
 
 def equal_size_clusters(vectors: np.ndarray, clusters: int, seed: int) -> np.ndarray:
@@ -11,10 +24,18 @@ def equal_size_clusters(vectors: np.ndarray, clusters: int, seed: int) -> np.nda
     count = len(vectors)
     if not 1 <= clusters <= count:
         raise ValueError(f"cannot make {clusters} clusters of {count} actions")
-    model = KMeansConstrained(
+    vectors = np.asarray(vectors, dtype=np.float64)
+    with warnings.catch_warnings():
+        # fewer distinct vectors than clusters (an untrained embedder): the balanced step still splits them
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        unconstrained = KMeans(n_clusters=clusters, n_init=UNCONSTRAINED_STARTS, random_state=seed).fit(vectors)
+    balanced = KMeansConstrained(
         n_clusters=clusters,
         size_min=count // clusters,
         size_max=-(-count // clusters),
+        init=unconstrained.cluster_centers_,
+        n_init=1,
+        max_iter=BALANCED_ITERATIONS,
         random_state=seed,
     )
-    return model.fit_predict(np.asarray(vectors, dtype=np.float64)).astype(np.int64)
+    return balanced.fit_predict(vectors).astype(np.int64)
