@@ -11,10 +11,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from actgen.config import load_config
+from actgen.config import load_config, setting_changes
 from actgen.errors import UserError
 from actgen.ppo.learner import run_policy_weights
-from actgen.runs import RunDir
+from actgen.runs import MAX_CHANGES_SHOWN, RunDir
 
 ROOT = Path(__file__).resolve().parents[1]
 NAMED = {"datasets": "<env>", "log": "<service>", "metrics_table": "<service>"}
@@ -148,7 +148,9 @@ def test_the_same_settings_resume_and_other_settings_are_refused_with_what_diffe
         run.prepare(local)
     message = str(refusal.value)
     assert "holds a run with other settings" in message and "--restart" in message and "\n" not in message
-    assert 'preset: "smoke" -> "local"' in message and f"embedding.epochs: 4 -> {local.embedding.epochs}" in message and "and 15 more" in message
+    hidden = len(setting_changes(load_config("gridworld", "smoke"), local)) - MAX_CHANGES_SHOWN
+    assert 'preset: "smoke" -> "local"' in message and f"embedding.epochs: 4 -> {local.embedding.epochs}" in message
+    assert hidden > 0 and message.count(" -> ") == MAX_CHANGES_SHOWN and f"; and {hidden} more)" in message
     assert run.config.read_bytes() == saved
 
 
