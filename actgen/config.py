@@ -157,6 +157,10 @@ class SamplingConfig(Section):
     eval_set_size: PositiveInt = 50
     cluster_fraction: Annotated[float, Field(gt=0, le=1)] = 0.5
     """Fraction of the k clusters an episode's set is drawn from."""
+    fixed_set_size: NonNegativeInt = 0
+    """Under `mode = "fixed"`, how many training actions the fixed set holds: a seeded random
+    subset, the same in every run (`actgen.envs.action_sets.fixed_training_ids`); 0: the whole
+    training split. The reference's recommender used 2,000 of its 5,000 training products."""
 
 
 class ActorConfig(Section):

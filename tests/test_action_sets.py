@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from actgen.envs.action_sets import ClusterBalancedSets, FixedSet, UniformSets
+from actgen.config import SamplingConfig
+from actgen.envs.action_sets import ClusterBalancedSets, FixedSet, UniformSets, fixed_training_ids, training_sampler
 from actgen.splits import reference_splits
 
 TRAIN = reference_splits("grid_rnd").train
@@ -34,6 +35,22 @@ def test_fixed_set_is_the_same_every_episode_and_a_copy():
     first = sampler.sample(np.random.default_rng(0))
     first[0] = -1
     assert sampler.sample(np.random.default_rng(1)).tolist() == [7, 3, 9] and sampler.set_size == 3
+
+
+def test_the_fixed_set_is_the_training_split_or_the_same_subset_of_it_in_every_run():
+    whole = training_sampler(SamplingConfig(mode="fixed"), TRAIN, np.zeros(len(TRAIN), dtype=np.int64))
+    assert whole.sample(np.random.default_rng(0)).tolist() == TRAIN.tolist()
+    sampling = SamplingConfig(mode="fixed", fixed_set_size=200)
+    subset = fixed_training_ids(sampling, TRAIN)
+    assert len(subset) == len(np.unique(subset)) == 200 and np.isin(subset, TRAIN).all()
+    assert np.all(np.diff(subset) > 0)
+    assert fixed_training_ids(sampling, TRAIN).tolist() == subset.tolist()
+    # a draw from the whole split, not its first ids: its mean id is near the split's
+    assert abs(subset.mean() - TRAIN.mean()) < 0.1 * (TRAIN.max() - TRAIN.min())
+    sampler = training_sampler(sampling, TRAIN, np.zeros(len(TRAIN), dtype=np.int64))
+    assert sampler.set_size == 200 and sampler.sample(np.random.default_rng(5)).tolist() == subset.tolist()
+    with pytest.raises(ValueError, match="does not fit"):
+        fixed_training_ids(SamplingConfig(mode="fixed", fixed_set_size=len(TRAIN) + 1), TRAIN)
 
 
 def test_uniform_sets_are_distinct_actions_of_the_pool_and_use_all_of_it():

@@ -44,13 +44,23 @@ def test_under_fixed_sampling_the_spec_trains_with_the_whole_training_split(env,
     run = load_config(env, "smoke", [*overrides, "sampling.mode=fixed"])
     suite = get_suite(env)
     train = suite.splits(run).train
-    sampler = training_sampler("fixed", train, np.zeros(len(train), dtype=np.int64), run.sampling.set_size, run.sampling.cluster_fraction)
+    sampler = training_sampler(run.sampling, train, np.zeros(len(train), dtype=np.int64))
     vector = suite.make_vector_env(run, 1, sampler)
     try:
         vector.reset(seed=0)
         assert suite.spec(run).set_size == vector.set_size == len(train) != run.sampling.set_size
     finally:
         vector.close()
+
+
+def test_a_fixed_set_smaller_than_the_split_is_the_size_asked_for_and_a_larger_one_is_refused():
+    run = load_config("recommender", "smoke", ["sampling.mode=fixed", "sampling.fixed_set_size=2000"])
+    suite = get_suite("recommender")
+    train = suite.splits(run).train
+    sampler = training_sampler(run.sampling, train, np.zeros(len(train), dtype=np.int64))
+    assert suite.spec(run).set_size == sampler.set_size == 2000 < len(train)
+    with pytest.raises(UserError, match="fixed_set_size = 5001 is more than the 5000 training actions"):
+        suite.check(load_config("recommender", "smoke", ["sampling.mode=fixed", "sampling.fixed_set_size=5001"]))
 
 
 def test_the_action_heads_say_what_each_env_decides():

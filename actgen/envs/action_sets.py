@@ -10,6 +10,8 @@ from abc import ABC, abstractmethod
 
 import numpy as np
 
+from actgen.config import SamplingConfig
+
 
 class ActionSetSampler(ABC):
     """Draws the available actions (global ids) of one episode."""
@@ -90,13 +92,30 @@ class ClusterBalancedSets(ActionSetSampler):
         return rng.choice(union, size=self.set_size, replace=False)
 
 
-def training_sampler(mode: str, train_ids: np.ndarray, cluster_of: np.ndarray, set_size: int, cluster_fraction: float) -> ActionSetSampler:
-    """The sampler of training episodes' sets: cluster-balanced, uniform, or the whole training
-    split every episode ("fixed": the paper's ablation without changing action sets)."""
-    if mode == "clusters":
-        return ClusterBalancedSets(train_ids, cluster_of, set_size, cluster_fraction)
-    if mode == "uniform":
-        return UniformSets(train_ids, set_size)
-    if mode == "fixed":
-        return FixedSet(train_ids)
-    raise ValueError(f"unknown sampling mode {mode!r}")
+FIXED_SUBSET_SEED = 42
+"""Seed of the fixed set where it is a subset of the training split: the same actions in every run
+and seed, as in the reference (its recommender's fixed set is a RandomState(42) draw of 2,000 of
+the 5,000 training products)."""
+
+
+def fixed_training_ids(sampling: SamplingConfig, train_ids: np.ndarray) -> np.ndarray:
+    """The actions of the fixed set: the whole training split in its order, or the
+    `sampling.fixed_set_size` of them drawn with FIXED_SUBSET_SEED, in id order."""
+    size = sampling.fixed_set_size
+    if size == 0:
+        return np.asarray(train_ids, dtype=np.int64)
+    if size > len(train_ids):
+        raise ValueError(f"a fixed set of {size} actions does not fit a training split of {len(train_ids)}")
+    return np.sort(np.random.default_rng(FIXED_SUBSET_SEED).choice(train_ids, size=size, replace=False))
+
+
+def training_sampler(sampling: SamplingConfig, train_ids: np.ndarray, cluster_of: np.ndarray) -> ActionSetSampler:
+    """The sampler of training episodes' sets: cluster-balanced, uniform, or the same fixed set
+    every episode ("fixed": the paper's ablation without changing action sets)."""
+    if sampling.mode == "clusters":
+        return ClusterBalancedSets(train_ids, cluster_of, sampling.set_size, sampling.cluster_fraction)
+    if sampling.mode == "uniform":
+        return UniformSets(train_ids, sampling.set_size)
+    if sampling.mode == "fixed":
+        return FixedSet(fixed_training_ids(sampling, train_ids))
+    raise ValueError(f"unknown sampling mode {sampling.mode!r}")

@@ -44,8 +44,10 @@ class EnvSuite(ABC):
                        self.training_set_size(run), run.sampling.eval_set_size, self.observed_actions(run))
 
     def training_set_size(self, run: RunConfig) -> int:
-        """Available actions in a training episode: the whole training split under "fixed" sampling."""
-        return len(self.splits(run).train) if run.sampling.mode == "fixed" else run.sampling.set_size
+        """Available actions in a training episode: the fixed set's under "fixed" sampling."""
+        if run.sampling.mode != "fixed":
+            return run.sampling.set_size
+        return run.sampling.fixed_set_size or len(self.splits(run).train)
 
     def observed_actions(self, run: RunConfig) -> int:
         """How many action ids end each observation (`EnvSpec.observed_actions`)."""
@@ -77,8 +79,8 @@ class EnvSuite(ABC):
 
     def make_training_env(self, run: RunConfig, table: EmbeddingTable, num_envs: int) -> VectorEnv:
         """`num_envs` environments whose episodes draw their sets from the training actions, as `run.sampling` says."""
-        train, sampling = table.splits.train, run.sampling
-        sampler = training_sampler(sampling.mode, train, table.cluster[train], sampling.set_size, sampling.cluster_fraction)
+        train = table.splits.train
+        sampler = training_sampler(run.sampling, train, table.cluster[train])
         return self.make_vector_env(run, num_envs, sampler)
 
     def has_learned_embedder(self, run: RunConfig) -> bool:
@@ -89,6 +91,9 @@ class EnvSuite(ABC):
         """Refuse at once, in one line, a run that cannot work in this env, before anything is built."""
         if run.embedding.learned and not self.has_learned_embedder(run):
             raise UserError(f"{self.name} has no learned action embedder; use --set embedding.method=ground_truth")
+        train_actions = len(self.splits(run).train)
+        if run.sampling.mode == "fixed" and run.sampling.fixed_set_size > train_actions:
+            raise UserError(f"sampling.fixed_set_size = {run.sampling.fixed_set_size} is more than the {train_actions} training actions")
 
     def sample_codec(self, run: RunConfig, dataset: ActionDataset, train_ids: np.ndarray) -> SampleCodec:
         """How the learned embedders read this env's dataset samples (any statistics it needs

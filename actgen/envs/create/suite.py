@@ -47,6 +47,7 @@ class CreateSuite(EnvSuite):
         return True
 
     def check(self, run: RunConfig) -> None:
+        super().check(run)
         if not run.embedding.learned:
             return
         config = run.create.dataset

@@ -95,6 +95,7 @@ class StackingSuite(EnvSuite):
         return True
 
     def check(self, run: RunConfig) -> None:
+        super().check(run)
         if run.embedding.learned:
             check_batches_fit(run.embedding, train_actions=len(self.splits(run).train), samples_per_action=run.stacking.dataset.views_per_shape)
 
