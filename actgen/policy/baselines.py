@@ -97,14 +97,22 @@ class PointOutput:
     """[B, d] the distribution of the point in embedding space."""
     box: torch.Tensor
     """The half-width R of the box the point is kept in (a scalar)."""
-    candidates: torch.Tensor
-    """[B, K, d] the embeddings of the available actions."""
+    keys: torch.Tensor
+    """[N, d] the embeddings of every action."""
+    action_sets: torch.Tensor
+    """[B, K] the available actions (global ids indexing `keys`)."""
     value: torch.Tensor | None
     """[B] the critic's estimate (None where it was not asked for)."""
     params: Beta | None
     """The distribution of the env's continuous parameters, mapped from [0, 1] to [-1, 1]."""
     stop_logit: torch.Tensor | None
     """[B] the logit of stopping rather than taking the nearest action (None: no stop choice)."""
+
+    def candidates(self) -> torch.Tensor:
+        """[B, K, d] the embeddings of the available actions: gathered only to choose among them,
+        since the log-probability needs the point alone (a [B, K, d] copy per update pass would
+        cost as much as the utility head's, for nothing)."""
+        return self.keys[self.action_sets]
 
 
 class NearestNeighbourPolicy(PointPolicy):
@@ -123,7 +131,7 @@ class NearestNeighbourPolicy(PointPolicy):
         point = Normal(mean, nn.functional.softplus(spread) + STD_FLOOR, validate_args=False)
         stop_logit = self.stop_head(state).squeeze(-1) - math.log(action_sets.shape[1]) if self.head.stop_choice else None
         box = POINT_BOX * keys.abs().max()
-        return PointOutput(point, box, keys[action_sets], self.optional_value(x, state, with_value), self.param_distribution(state), stop_logit)
+        return PointOutput(point, box, keys, action_sets, self.optional_value(x, state, with_value), self.param_distribution(state), stop_logit)
 
 
 Policy = UtilityPolicy | NearestNeighbourPolicy | DistancePolicy
@@ -132,7 +140,7 @@ Output = PolicyOutput | PointOutput
 
 def point_log_prob_and_entropy(output: PointOutput, choice: torch.Tensor, params: torch.Tensor, continuous_entropy_coef: float) -> tuple[torch.Tensor, torch.Tensor]:
     """The log-probability of (choice, params [B, param_dim + d]) and the entropy (point + stop + coef * parameters)."""
-    env_dim = params.shape[-1] - output.candidates.shape[-1]
+    env_dim = params.shape[-1] - output.keys.shape[-1]
     log_prob = output.point.log_prob(params[..., env_dim:] * output.box).sum(-1)
     entropy = output.point.entropy().sum(-1)
     if output.params is not None:
@@ -140,7 +148,7 @@ def point_log_prob_and_entropy(output: PointOutput, choice: torch.Tensor, params
         entropy = entropy + continuous_entropy_coef * output.params.entropy().sum(-1)
     if output.stop_logit is not None:
         stop = Bernoulli(logits=output.stop_logit, validate_args=False)
-        log_prob = log_prob + stop.log_prob((choice == output.candidates.shape[1]).to(output.stop_logit.dtype))
+        log_prob = log_prob + stop.log_prob((choice == output.action_sets.shape[1]).to(output.stop_logit.dtype))
         entropy = entropy + stop.entropy()
     return log_prob, entropy
 
@@ -152,12 +160,12 @@ def sample_point_actions(output: PointOutput, rng: np.random.Generator, determin
     mean = output.point.loc.double().cpu().numpy()
     drawn = mean if deterministic else mean + output.point.scale.double().cpu().numpy() * rng.standard_normal(mean.shape)
     stored = np.clip(drawn / float(output.box), -1.0, 1.0).astype(np.float32)
-    device = output.candidates.device
-    choice = nearest_choice(torch.as_tensor(stored, device=device) * output.box, output.candidates).cpu().numpy()
+    device = output.keys.device
+    choice = nearest_choice(torch.as_tensor(stored, device=device) * output.box, output.candidates()).cpu().numpy()
     if output.stop_logit is not None:
         stop_probability = torch.sigmoid(output.stop_logit.double()).cpu().numpy()
         stopped = stop_probability > 0.5 if deterministic else rng.random(len(choice)) < stop_probability
-        choice = np.where(stopped, output.candidates.shape[1], choice)
+        choice = np.where(stopped, output.action_sets.shape[1], choice)
     env_params = sample_params(output.params, rng, deterministic) if output.params is not None else np.zeros((len(choice), 0), np.float32)
     params = np.concatenate([env_params, stored], axis=1)
     log_prob, _ = point_log_prob_and_entropy(output, torch.as_tensor(choice, device=device), torch.as_tensor(params, device=device), 0.0)
