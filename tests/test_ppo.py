@@ -198,6 +198,22 @@ def test_gradient_norm_is_clipped_to_max_grad_norm():
     assert step == pytest.approx(1e-3, rel=1e-3)
 
 
+def test_a_minibatch_with_a_non_finite_loss_is_skipped_and_counted_and_the_others_step():
+    policy = flat_policy()
+    config = CONFIG.model_copy(update={"epochs": 1, "minibatches": 2, "normalize_advantages": False})
+    before = [p.detach().clone() for p in policy.parameters()]
+    poisoned = hand_batch(RATIOS, [1.0, -2.0, 3.0, math.inf], OLD_VALUES, RETURNS)
+    stats = ppo_update(policy, EMBEDDINGS, torch.optim.SGD(policy.parameters(), lr=0.1), poisoned, config, 0.1, torch.Generator().manual_seed(0))
+    assert stats["skipped_minibatches"] == 1.0
+    assert all(math.isfinite(value) for value in stats.values())
+    assert all(torch.isfinite(p).all() for p in policy.parameters())
+    assert any(not torch.equal(a, b) for a, b in zip(before, policy.parameters()))
+    everything = hand_batch(RATIOS, [math.nan] * 4, OLD_VALUES, RETURNS)
+    stats = ppo_update(policy, EMBEDDINGS, torch.optim.SGD(policy.parameters(), lr=0.1), everything, config, 0.1, torch.Generator().manual_seed(0))
+    assert stats["skipped_minibatches"] == 2.0 and math.isnan(stats["loss"])
+    assert all(torch.isfinite(p).all() for p in policy.parameters())
+
+
 def test_a_gradient_within_max_grad_norm_is_left_alone():
     step, raw_norm = parameter_step(max_grad_norm=1e6)
     assert step == pytest.approx(raw_norm, rel=1e-4)

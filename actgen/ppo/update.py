@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -97,13 +98,15 @@ def ppo_terms(output: Output, batch: Batch, config: PPOConfig, param_entropy_coe
 
 def ppo_update(policy: Policy, embeddings: torch.Tensor, optimizer: torch.optim.Optimizer, batch: Batch,
                config: PPOConfig, param_entropy_coef: float, generator: torch.Generator, path: UpdatePath = PREPARED_ONCE) -> dict[str, float]:
-    """`config.epochs` passes over `batch` in `config.minibatches` shuffled minibatches."""
+    """`config.epochs` passes over `batch` in `config.minibatches` shuffled minibatches. A minibatch
+    whose loss or gradient is not finite changes nothing; the stats count them (`skipped_minibatches`)
+    and average the terms over the others."""
     if config.normalize_advantages:
         batch.advantages = (batch.advantages - batch.advantages.mean()) / (batch.advantages.std() + 1e-8)
     with torch.no_grad():
         inputs = path.prepare(policy, batch.obs)
     sums: dict[str, float] = {}
-    steps = 0
+    steps = skipped = 0
     for _ in range(config.epochs):
         order = torch.randperm(len(batch), generator=generator).to(batch.choice.device)
         for index in order.chunk(config.minibatches):
@@ -113,12 +116,18 @@ def ppo_update(policy: Policy, embeddings: torch.Tensor, optimizer: torch.optim.
             terms = ppo_terms(output, minibatch, config, param_entropy_coef)
             optimizer.zero_grad(set_to_none=True)
             terms["loss"].backward()
-            nn.utils.clip_grad_norm_(policy.parameters(), config.max_grad_norm, foreach=True)
+            gradient_norm = nn.utils.clip_grad_norm_(policy.parameters(), config.max_grad_norm, foreach=True)
+            if not (torch.isfinite(terms["loss"]) and torch.isfinite(gradient_norm)):
+                # One step of NaN or infinite gradients would make every weight NaN for good (and
+                # every actor refuse the weights): the minibatch is left out and counted instead.
+                skipped += 1
+                continue
             optimizer.step()
             for name, value in terms.items():
                 sums[name] = sums.get(name, 0.0) + float(value.detach())
             steps += 1
-    stats = {name: total / steps for name, total in sums.items()}
+    stats = {name: sums[name] / steps if steps else math.nan for name in terms}
+    stats["skipped_minibatches"] = float(skipped)
     stats["explained_variance"] = explained_variance(batch.values, batch.returns)
     return stats
 

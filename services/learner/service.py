@@ -88,6 +88,8 @@ class LearnerService:
             update_started = time.perf_counter()
             report = self.learner.update(batch_rollouts)
             update_seconds = time.perf_counter() - update_started
+            if report.stats["skipped_minibatches"]:
+                log.warning("version %d: %d minibatches skipped, their loss or gradient not finite", report.version, report.stats["skipped_minibatches"])
             self.used.update(report.actors)
             if report.version % self.run_config.learner.checkpoint_every == 0 or self._finished():
                 self.learner.save_checkpoint(self.checkpoint)
