@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -100,7 +99,7 @@ def ppo_update(policy: Policy, embeddings: torch.Tensor, optimizer: torch.optim.
                config: PPOConfig, param_entropy_coef: float, generator: torch.Generator, path: UpdatePath = PREPARED_ONCE) -> dict[str, float]:
     """`config.epochs` passes over `batch` in `config.minibatches` shuffled minibatches. A minibatch
     whose loss or gradient is not finite changes nothing; the stats count them (`skipped_minibatches`)
-    and average the terms over the others."""
+    and average the terms over the others (no terms where none stepped: a metric is never NaN)."""
     if config.normalize_advantages:
         batch.advantages = (batch.advantages - batch.advantages.mean()) / (batch.advantages.std() + 1e-8)
     with torch.no_grad():
@@ -126,7 +125,7 @@ def ppo_update(policy: Policy, embeddings: torch.Tensor, optimizer: torch.optim.
             for name, value in terms.items():
                 sums[name] = sums.get(name, 0.0) + float(value.detach())
             steps += 1
-    stats = {name: sums[name] / steps if steps else math.nan for name in terms}
+    stats = {name: total / steps for name, total in sums.items()}
     stats["skipped_minibatches"] = float(skipped)
     stats["explained_variance"] = explained_variance(batch.values, batch.returns)
     return stats
