@@ -208,10 +208,11 @@ def test_a_minibatch_with_a_non_finite_loss_is_skipped_and_counted_and_the_other
     assert all(math.isfinite(value) for value in stats.values())
     assert all(torch.isfinite(p).all() for p in policy.parameters())
     assert any(not torch.equal(a, b) for a, b in zip(before, policy.parameters()))
+    stepped = [p.detach().clone() for p in policy.parameters()]
     everything = hand_batch(RATIOS, [math.nan] * 4, OLD_VALUES, RETURNS)
     stats = ppo_update(policy, EMBEDDINGS, torch.optim.SGD(policy.parameters(), lr=0.1), everything, config, 0.1, torch.Generator().manual_seed(0))
     assert stats["skipped_minibatches"] == 2.0 and "loss" not in stats
-    assert all(torch.isfinite(p).all() for p in policy.parameters())
+    assert all(torch.equal(a, b) for a, b in zip(stepped, policy.parameters()))
 
 
 def test_a_gradient_within_max_grad_norm_is_left_alone():
