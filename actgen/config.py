@@ -100,6 +100,10 @@ class PolicyConfig(Section):
     `nearest`: a Gaussian point in embedding space; the available action nearest to it is taken.
     `distance`: a softmax over the available actions of minus the squared distance between a point
     in embedding space and their embeddings. See `actgen.policy.baselines`."""
+    point_entropy: Literal["mean", "sum"] = "mean"
+    """`nearest`: the point's entropy in the bonus, the mean of its dimensions' (the reference's
+    CREATE setting) or their sum (its grid setting, under which the spread grew until the point
+    said nothing; docs/gridworld.md, "Baselines")."""
     hidden_dim: PositiveInt = 64
     action_proj_dim: PositiveInt = 64
     param_entropy_coef: NonNegativeFloat = 0.1
@@ -323,6 +327,8 @@ class RunSettings(Section):
             parts.append(self.sampling.mode)
         if self.ppo.entropy_coef == 0 and preset.ppo.entropy_coef != 0:
             parts.append("no-entropy")
+        if self.policy.kind == "nearest" and self.policy.point_entropy != PolicyConfig().point_entropy:
+            parts.append(f"entropy-{self.policy.point_entropy}")
         return "-".join(parts)
 
     def _embedder_input(self) -> list[str]:

@@ -21,7 +21,8 @@ from actgen.embedding.pipeline import build_embeddings, random_embeddings
 from actgen.envs.gridworld.suite import SUITE
 from actgen.envs.spec import ActionHead
 from actgen.policy.baselines import (
-    POINT_BOX, DistancePolicy, NearestNeighbourPolicy, PointOutput, log_prob_and_entropy, nearest_choice, sample_actions,
+    POINT_BOX, POINT_INITIAL_STD, STD_FLOOR, DistancePolicy, NearestNeighbourPolicy, PointOutput, bounded_point, log_prob_and_entropy,
+    nearest_choice, sample_actions,
 )
 from actgen.policy.build import make_policy
 from actgen.policy.evaluate import SplitEvaluator
@@ -42,17 +43,29 @@ SMALL = PolicyConfig(hidden_dim=8)
 STD = 0.5
 
 
+def logit(p: float) -> float:
+    return math.log(p / (1 - p))
+
+
+def head_outputs(point: tuple[float, ...], std: float) -> list[float]:
+    """The nearest-neighbour head's outputs for a Gaussian of mean `point` and standard deviation
+    `std` in every dimension, in the box of `EMBEDDINGS`: the inverse of `bounded_point` by hand."""
+    width = BOX - STD_FLOOR
+    shift = logit((POINT_INITIAL_STD - STD_FLOOR) / width)
+    return [BOX * math.atanh(p / BOX) for p in point] + [logit((std - STD_FLOOR) / width) - shift] * len(point)
+
+
 def pointing(policy: NearestNeighbourPolicy | DistancePolicy, point: tuple[float, ...], std: float = STD) -> None:
     """Make the policy output `point` (and, for the nearest-neighbour policy, standard deviation
     `std` in every dimension) whatever the state."""
-    spread = [math.log(math.expm1(std - 1e-3))] * len(point) if isinstance(policy, NearestNeighbourPolicy) else []
+    outputs = head_outputs(point, std) if isinstance(policy, NearestNeighbourPolicy) else list(point)
     with torch.no_grad():
         policy.point_head.weight.zero_()
-        policy.point_head.bias.copy_(torch.tensor([*point, *spread]))
+        policy.point_head.bias.copy_(torch.tensor(outputs))
 
 
-def nearest_policy(head: ActionHead = ActionHead(), point: tuple[float, ...] = POINT) -> NearestNeighbourPolicy:
-    policy = NearestNeighbourPolicy(SPACE, 2, SMALL, head, normalize_observations=False, seed=0).eval()
+def nearest_policy(head: ActionHead = ActionHead(), point: tuple[float, ...] = POINT, config: PolicyConfig = SMALL) -> NearestNeighbourPolicy:
+    policy = NearestNeighbourPolicy(SPACE, 2, config, head, normalize_observations=False, seed=0).eval()
     pointing(policy, point)
     return policy
 
@@ -81,16 +94,33 @@ def test_a_drawn_point_takes_its_own_nearest_available_action():
     assert len(set(choice.tolist())) > 1
 
 
-def test_nearest_neighbour_log_probability_and_entropy_are_the_gaussian_points_by_hand():
-    policy = nearest_policy()
+@pytest.mark.parametrize("reduction, dimensions_counted", [("mean", 1), ("sum", 2)])
+def test_nearest_neighbour_log_probability_and_entropy_are_the_gaussian_points_by_hand(reduction, dimensions_counted):
+    policy = nearest_policy(config=PolicyConfig(hidden_dim=8, point_entropy=reduction))
     output = policy(observations(), SET, policy.action_keys(EMBEDDINGS))
+    np.testing.assert_allclose(output.point.loc.detach().numpy(), [POINT], rtol=1e-5)
+    np.testing.assert_allclose(output.point.scale.detach().numpy(), [[STD, STD]], rtol=1e-5)
     drawn = np.array([POINT[0] + STD, POINT[1] - STD])  # one standard deviation off in each dimension
     params = torch.tensor(drawn[None] / BOX, dtype=torch.float32)
     with torch.no_grad():
         log_prob, entropy = log_prob_and_entropy(output, torch.tensor([0]), params, continuous_entropy_coef=0.1)
     one_dimension = -0.5 - math.log(STD) - 0.5 * math.log(2 * math.pi)
-    assert float(log_prob) == pytest.approx(2 * one_dimension, abs=1e-5)
-    assert float(entropy) == pytest.approx(2 * (0.5 * math.log(2 * math.pi * math.e) + math.log(STD)), abs=1e-5)
+    assert float(log_prob) == pytest.approx(2 * one_dimension, abs=1e-5), "the log-density is always the whole point's"
+    one_entropy = 0.5 * math.log(2 * math.pi * math.e) + math.log(STD)
+    assert float(entropy) == pytest.approx(dimensions_counted * one_entropy, abs=1e-5)
+
+
+def test_the_point_gaussian_stays_within_its_box_whatever_the_head_outputs():
+    box = torch.tensor(BOX)
+    outputs = torch.tensor([[-1e4, 0.0, 1e4], [0.0, 0.0, 0.0]])
+    point = bounded_point(outputs[:1], torch.tensor([[-1e4, 0.0, 1e4]]), box)
+    np.testing.assert_allclose(point.loc.numpy(), [[-BOX, 0.0, BOX]], rtol=1e-6)
+    np.testing.assert_allclose(point.scale.numpy(), [[STD_FLOOR, POINT_INITIAL_STD, BOX]], rtol=1e-5)
+    assert float(bounded_point(outputs[1:], outputs[1:], box).loc.abs().max()) == 0.0
+    largest_entropy = 0.5 * math.log(2 * math.pi * math.e) + math.log(BOX)
+    assert float(point.entropy().max()) == pytest.approx(largest_entropy, rel=1e-5), "the entropy bonus cannot widen it past the box"
+    narrow = bounded_point(torch.zeros(1, 1), torch.zeros(1, 1), torch.tensor(0.4))
+    assert float(narrow.scale) == pytest.approx(0.2, rel=1e-5), "a box narrower than twice the initial spread starts at half its width"
 
 
 @pytest.mark.parametrize("head", [ActionHead(), ActionHead(param_dim=2, stop_choice=True)], ids=["plain", "params-and-stop"])

@@ -133,6 +133,8 @@ def test_assignment_is_validated_too():
         ("gridworld", "smoke", ["gridworld.encoding=xy", "sampling.mode=fixed", "ppo.entropy_coef=0"], "hvae-xy-utility-fixed-no-entropy"),
         ("gridworld", "smoke", ["embedding.method=vae", "policy.kind=distance"], "vae-distance"),
         ("gridworld", "smoke", ["embedding.method=random", "gridworld.encoding=xy", "policy.kind=nearest"], "random-nearest"),
+        ("gridworld", "smoke", ["policy.kind=nearest", "policy.point_entropy=sum"], "hvae-nearest-entropy-sum"),
+        ("gridworld", "smoke", ["policy.point_entropy=sum"], "hvae-utility"),
         ("recommender", "local", ["embedding.method=ground_truth"], "ground-truth-utility"),
     ],
 )

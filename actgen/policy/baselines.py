@@ -10,7 +10,9 @@ continuous parameters and the stop choice (`StateActorCritic`).
 on the state, and the action taken is the one of the episode's *available* set (the training set
 in training, the validation or test set in evaluation) whose embedding is L2-nearest to the point
 drawn. PPO trains on the log-density of that point (plus the env's parameters' and the stop
-choice's log-probabilities); its entropy counts in full, as the action distribution's own. With a
+choice's log-probabilities). Its entropy enters the bonus as the mean over the embedding's
+dimensions (`policy.point_entropy=mean`, the reference's CREATE setting), so that the bonus weighs
+as much as one categorical choice's, or summed (`sum`, the reference's grid setting). With a
 stop choice, a Bernoulli of logit s(state) - log K decides between stopping and the nearest action,
 so that stopping starts as likely as in the utility policy (one choice of K + 1).
 
@@ -23,9 +25,12 @@ How the point travels in a rollout: in `params`, after the env's own parameters 
 columns only, `ActionHead.own_params`). The point is kept inside the box [-R, R]^d with R =
 `POINT_BOX` times the largest embedding coordinate of any action, and stored divided by R, so that
 `params` keeps the bus's range [-1, 1]; the log-density is that of the stored (clipped) point. A
-point that far beyond every embedding picks the same actions as a nearer one along its direction,
-and with standardised embeddings and the head's small initialisation the box is not reached in
-practice.
+point that far beyond every embedding picks the same actions as a nearer one along its direction.
+The Gaussian is bounded to match: its mean is R tanh(m / R) (the identity near the embeddings)
+and each standard deviation lies between `STD_FLOOR` and R (`POINT_INITIAL_STD` at the head's
+initialisation). Unbounded, the entropy bonus widened the spread until nearly every draw was
+clipped to the box and the action taken said nothing about the state (docs/gridworld.md,
+"Baselines").
 """
 
 from __future__ import annotations
@@ -47,12 +52,25 @@ from actgen.policy.utility import UTILITY_INIT_GAIN, PolicyOutput, StateActorCri
 POINT_BOX = 2.0
 """Half-width of the box the nearest-neighbour point is kept in, in units of the largest embedding coordinate."""
 STD_FLOOR = 1e-3
-"""Added to the softplus of the nearest-neighbour Gaussian's standard deviations."""
+"""The smallest standard deviation of the nearest-neighbour Gaussian."""
+POINT_INITIAL_STD = math.log(2.0) + STD_FLOOR
+"""Its standard deviations where the head outputs 0 (softplus(0) + floor, as an unbounded head's)."""
 
 
 def squared_distances(point: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:
     """||point_b - candidates_bk||² for points [B, d] and candidates [B, K, d]: [B, K]."""
     return (candidates - point.unsqueeze(1)).square().sum(-1)
+
+
+def bounded_point(mean: torch.Tensor, spread: torch.Tensor, box: torch.Tensor) -> Normal:
+    """The Gaussian of the head's outputs `mean` and `spread` [B, d]: its mean R tanh(mean / R) and
+    standard deviations STD_FLOOR + (R - STD_FLOOR) sigmoid(spread + shift), with R = `box` and the
+    shift that makes a spread of 0 give `POINT_INITIAL_STD` (or R / 2 in a box narrower than twice it)."""
+    width = box - STD_FLOOR
+    initial = torch.clamp(box / 2, max=POINT_INITIAL_STD) - STD_FLOOR
+    shift = torch.log(initial / (width - initial))
+    std = STD_FLOOR + width * torch.sigmoid(spread + shift)
+    return Normal(box * torch.tanh(mean / box), std, validate_args=False)
 
 
 def nearest_choice(point: torch.Tensor, candidates: torch.Tensor) -> torch.Tensor:
@@ -71,6 +89,7 @@ class PointPolicy(StateActorCritic):
         g = torch.Generator().manual_seed(seed)
         super().__init__(observation_space, config, head, normalize_observations, g, embedding_dim, observed_actions)
         self.embedding_dim = embedding_dim
+        self.entropy_over_dims = config.point_entropy
         self.point_head = orthogonal(nn.Linear(config.hidden_dim, self.POINT_OUTPUTS * embedding_dim), UTILITY_INIT_GAIN, g)
         self._add_param_and_stop_heads(config.hidden_dim, g)
 
@@ -107,6 +126,13 @@ class PointOutput:
     """The distribution of the env's continuous parameters, mapped from [0, 1] to [-1, 1]."""
     stop_logit: torch.Tensor | None
     """[B] the logit of stopping rather than taking the nearest action (None: no stop choice)."""
+    entropy_over_dims: str = "mean"
+    """How the point's entropy per dimension makes its entropy: `mean` or `sum` (`policy.point_entropy`)."""
+
+    def point_entropy(self) -> torch.Tensor:
+        """[B] the point's entropy, averaged or summed over the embedding's dimensions."""
+        per_dimension = self.point.entropy()
+        return per_dimension.mean(-1) if self.entropy_over_dims == "mean" else per_dimension.sum(-1)
 
     def candidates(self) -> torch.Tensor:
         """[B, K, d] the embeddings of the available actions: gathered only to choose among them,
@@ -128,10 +154,11 @@ class NearestNeighbourPolicy(PointPolicy):
         """The point's distribution in prepared states `x`, with the sets `action_sets` [B, K] (global ids indexing `keys`)."""
         state = self.actor_body(x)
         mean, spread = self.point_head(state).chunk(2, dim=-1)
-        point = Normal(mean, nn.functional.softplus(spread) + STD_FLOOR, validate_args=False)
-        stop_logit = self.stop_head(state).squeeze(-1) - math.log(action_sets.shape[1]) if self.head.stop_choice else None
         box = POINT_BOX * keys.abs().max()
-        return PointOutput(point, box, keys, action_sets, self.optional_value(x, state, with_value), self.param_distribution(state), stop_logit)
+        point = bounded_point(mean, spread, box)
+        stop_logit = self.stop_head(state).squeeze(-1) - math.log(action_sets.shape[1]) if self.head.stop_choice else None
+        return PointOutput(point, box, keys, action_sets, self.optional_value(x, state, with_value), self.param_distribution(state),
+                           stop_logit, self.entropy_over_dims)
 
 
 Policy = UtilityPolicy | NearestNeighbourPolicy | DistancePolicy
@@ -142,7 +169,7 @@ def point_log_prob_and_entropy(output: PointOutput, choice: torch.Tensor, params
     """The log-probability of (choice, params [B, param_dim + d]) and the entropy (point + stop + coef * parameters)."""
     env_dim = params.shape[-1] - output.keys.shape[-1]
     log_prob = output.point.log_prob(params[..., env_dim:] * output.box).sum(-1)
-    entropy = output.point.entropy().sum(-1)
+    entropy = output.point_entropy()
     if output.params is not None:
         log_prob = log_prob + params_log_prob(output.params, params[..., :env_dim])
         entropy = entropy + continuous_entropy_coef * output.params.entropy().sum(-1)
