@@ -102,8 +102,9 @@ class PolicyConfig(Section):
     in embedding space and their embeddings. See `actgen.policy.baselines`."""
     point_entropy: Literal["mean", "sum"] = "mean"
     """`nearest`: the point's entropy in the bonus, the mean of its dimensions' (the reference's
-    CREATE setting) or their sum (its grid setting, under which the spread grew until the point
-    said nothing; docs/gridworld.md, "Baselines")."""
+    CREATE setting) or their sum (its grid setting). With the sum the spread sits at its bound,
+    the box's half-width; grid world validation success 0.410 with the mean against 0.378 with
+    the sum (seed 1, 1,000 episodes each; docs/gridworld.md, "Baselines on the preset")."""
     hidden_dim: PositiveInt = 64
     action_proj_dim: PositiveInt = 64
     param_entropy_coef: NonNegativeFloat = 0.1
