@@ -275,6 +275,24 @@ def curves_figure(key: GroupKey, runs: list[RunSummary]) -> Figure | None:
     return figure
 
 
+TICK_LINE_CHARS = 22
+"""The widest line of a bar's label before its method name wraps at a hyphen."""
+
+
+def wrapped_method(method: str, width: int = TICK_LINE_CHARS) -> str:
+    """`method` on lines of at most `width` characters besides the hyphen a line breaks after (a
+    part longer than `width` keeps a line of its own)."""
+    lines = [""]
+    for part in method.split("-"):
+        piece = part if not lines[-1] else f"-{part}"
+        if lines[-1] and len(lines[-1]) + len(piece) > width:
+            lines[-1] += "-"
+            lines.append(part)
+        else:
+            lines[-1] += piece
+    return "\n".join(lines)
+
+
 def scores_figure(task: str, groups: dict[GroupKey, list[RunSummary]], targets: dict[str, Any]) -> Figure:
     """One bar per variant of `task`: the mean test score over seeds with its t-interval (a lone
     seed: its per-episode interval), each seed a dot, and the paper's value for the method a bar."""
@@ -291,8 +309,9 @@ def scores_figure(task: str, groups: dict[GroupKey, list[RunSummary]], targets: 
         axes.scatter([position] * len(scores), scores, color="black", s=12, zorder=3)
         paper = paper_value(targets, key, "test")
         if paper is not None:
-            axes.hlines(paper, position - 0.4, position + 0.4, colors="tab:red", linestyles="--", label="paper" if position == 0 else None)
-    axes.set_xticks(range(len(groups)), [f"{key.method}\n{key.preset_label}, {key.split}" for key in groups], fontsize=8)
+            first = not axes.get_legend_handles_labels()[0]
+            axes.hlines(paper, position - 0.4, position + 0.4, colors="tab:red", linestyles="--", label="paper" if first else None)
+    axes.set_xticks(range(len(groups)), [f"{wrapped_method(key.method)}\n{key.preset_label}, {key.split}" for key in groups], fontsize=8)
     axes.set(ylabel=f"test {next(iter(groups.values()))[0].metric}", title=f"{task}: test actions")
     axes.grid(axis="y", alpha=0.3)
     if axes.get_legend_handles_labels()[0]:

@@ -13,7 +13,7 @@ from actgen.cli import main
 from actgen.config import load_config
 from actgen.record.metrics_table import MetricsTableWriter
 from actgen.record.writer import RunRecorder
-from actgen.report import across_seeds, group_runs, load_run, load_targets, t_quantile_975, validation_curve, write_report
+from actgen.report import across_seeds, group_runs, load_run, load_targets, t_quantile_975, validation_curve, wrapped_method, write_report
 from actgen.runs import RunDir
 
 TEST_SCORES = {1: 0.70, 2: 0.76}
@@ -71,6 +71,16 @@ def test_across_seeds_gives_mean_sd_and_t_interval():
     assert (spread.mean, spread.sd) == pytest.approx((0.73, 0.03 * math.sqrt(2)))
     assert spread.half == pytest.approx(12.706 * 0.03 * math.sqrt(2) / math.sqrt(2))
     assert across_seeds([0.5]).half == 0.0
+
+
+@pytest.mark.parametrize("method, lines", [
+    ("random-utility", ["random-utility"]),
+    ("ground-truth-utility-no-entropy", ["ground-truth-utility-", "no-entropy"]),
+    ("hvae-xy-utility-fixed-no-entropy", ["hvae-xy-utility-fixed-", "no-entropy"]),
+    ("anembeddingmethodnamedlong-nearest", ["anembeddingmethodnamedlong-", "nearest"]),
+])
+def test_a_bars_method_name_wraps_at_hyphens_so_that_neighbouring_labels_do_not_touch(method, lines):
+    assert wrapped_method(method, width=22).split("\n") == lines
 
 
 def test_learning_curve_is_validation_score_against_the_learners_env_steps(runs):
