@@ -11,8 +11,8 @@ on the state, and the action taken is the one of the episode's *available* set (
 in training, the validation or test set in evaluation) whose embedding is L2-nearest to the point
 drawn. PPO trains on the log-density of that point (plus the env's parameters' and the stop
 choice's log-probabilities). Its entropy enters the bonus as the mean over the embedding's
-dimensions (`policy.point_entropy=mean`, the reference's CREATE setting), so that the bonus weighs
-as much as one categorical choice's, or summed (`sum`, the reference's grid setting). With a
+dimensions (`policy.point_entropy=mean`, the reference's CREATE setting), so that its scale does
+not grow with the embedding's size, or summed (`sum`, the reference's grid setting). With a
 stop choice, a Bernoulli of logit s(state) - log K decides between stopping and the nearest action,
 so that stopping starts as likely as in the utility policy (one choice of K + 1).
 
