@@ -16,6 +16,7 @@ import hashlib
 import json
 import math
 import os
+import textwrap
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -280,17 +281,9 @@ TICK_LINE_CHARS = 22
 
 
 def wrapped_method(method: str, width: int = TICK_LINE_CHARS) -> str:
-    """`method` on lines of at most `width` characters besides the hyphen a line breaks after (a
-    part longer than `width` keeps a line of its own)."""
-    lines = [""]
-    for part in method.split("-"):
-        piece = part if not lines[-1] else f"-{part}"
-        if lines[-1] and len(lines[-1]) + len(piece) > width:
-            lines[-1] += "-"
-            lines.append(part)
-        else:
-            lines[-1] += piece
-    return "\n".join(lines)
+    """`method` on lines of at most `width` characters, broken after its hyphens (a part longer
+    than `width` keeps a line of its own)."""
+    return "\n".join(textwrap.wrap(method, width, break_long_words=False))
 
 
 def scores_figure(task: str, groups: dict[GroupKey, list[RunSummary]], targets: dict[str, Any]) -> Figure:

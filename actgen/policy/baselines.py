@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Literal
 
 import gymnasium as gym
 import numpy as np
@@ -126,7 +127,7 @@ class PointOutput:
     """The distribution of the env's continuous parameters, mapped from [0, 1] to [-1, 1]."""
     stop_logit: torch.Tensor | None
     """[B] the logit of stopping rather than taking the nearest action (None: no stop choice)."""
-    entropy_over_dims: str = "mean"
+    entropy_over_dims: Literal["mean", "sum"] = "mean"
     """How the point's entropy per dimension makes its entropy: `mean` or `sum` (`policy.point_entropy`)."""
 
     def point_entropy(self) -> torch.Tensor:
