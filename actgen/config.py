@@ -215,6 +215,9 @@ class EvaluatorConfig(Section):
     """Episodes of the final evaluation, on each of test, validation and train."""
     envs: PositiveInt = 32
     deterministic: bool = False
+    weights_refetch_seconds: PositiveFloat = 10.0
+    """After this long with no weights due, the evaluator asks the learner's queryable whether its
+    weights are final, so that a final publication it did not take in cannot leave it waiting."""
     torch_threads: PositiveInt = 1
 
 

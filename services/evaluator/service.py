@@ -50,10 +50,14 @@ class EvaluatorService:
         self.evaluated = -1 if self.best is None else self.best[1]
         latest = node.wait_for(self.learner.fetch, "weights")
         due = [] if latest is None else [latest]
+        asked_at = time.monotonic()
         while not node.check_stop():
             if self.learner.learner_restarted() and (latest := self.learner.fetch()) is not None:
                 due.append(latest)
             due += self.learner.published(inbox)
+            if not due and time.monotonic() - asked_at > run.evaluator.weights_refetch_seconds:
+                asked_at = time.monotonic()
+                due += self._served_final()
             due = [weights for weights in due if weights.final or weights.version % run.evaluator.every_versions == 0]
             if not due:
                 node.publish_new_rejections(self.evaluated)
@@ -65,6 +69,13 @@ class EvaluatorService:
             if weights.final:
                 self._final(weights.env_steps)
                 return
+
+    def _served_final(self) -> list[PolicyWeights]:
+        """The learner's weights from its queryable if they are final: the learner serves its
+        final weights until the run ends, so a publication of them that was refused or lost
+        (`rejected/...` in the metrics) still ends the evaluation."""
+        latest = self.learner.fetch()
+        return [latest] if latest is not None and latest.final else []
 
     def _validate(self, weights: PolicyWeights) -> None:
         result = self.evaluate.select(weights.tensors, self.run_config.evaluator.val_episodes)
