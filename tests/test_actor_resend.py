@@ -20,7 +20,6 @@ from actgen.config import BusConfig
 from actgen.runs import RunDir
 
 
-
 def test_an_actor_resends_its_last_rollout_only_when_the_learner_comes_back_and_ends_on_final_weights(tmp_path):
     run = smoke_config("actor.actors=1", "actor.rollouts_ahead=1")  # as the local presets
     run_dir = RunDir(tmp_path / "resend").prepare(run)
