@@ -55,13 +55,18 @@ class PlayedLearner:
         while (sample := self.rollouts.try_recv()) is not None:
             self.received.append(sample.payload.to_bytes())
 
-    def serve_until(self, condition: Callable[[], bool], what: str, service: subprocess.Popen) -> None:
+    def serve_until(self, condition: Callable[[], bool], what: str, service: subprocess.Popen, exit_allowed: bool = False) -> None:
+        """Serve until `condition` holds, failing if it takes WAIT_SECONDS or (unless
+        `exit_allowed`) if `service` exits first."""
         deadline = time.monotonic() + WAIT_SECONDS
         while not condition():
-            assert service.poll() is None or what.endswith("exit"), f"the service exited ({service.returncode}) before {what}"
+            assert exit_allowed or service.poll() is None, f"the service exited ({service.returncode}) before {what}"
             assert time.monotonic() < deadline, f"{what}: not within {WAIT_SECONDS:.0f} s"
             self.serve()
             time.sleep(POLL_SECONDS)
+
+    def serve_until_exit(self, service: subprocess.Popen) -> None:
+        self.serve_until(lambda: service.poll() is not None, "the service's exit", service, exit_allowed=True)
 
     def serve_for(self, seconds: float, service: subprocess.Popen) -> None:
         until = time.monotonic() + seconds

@@ -38,6 +38,6 @@ def test_an_actor_resends_its_last_rollout_only_when_the_learner_comes_back_and_
             assert learner.received[1] == learner.received[0]
 
             learner.publish_final(learner.weights)
-            learner.serve_until(lambda: actor.poll() is not None, "the actor's exit", actor)
+            learner.serve_until_exit(actor)
     assert actor.returncode == 0, (tmp_path / "actor.log").read_text()
     assert "sent the last rollout (version 0) again" in (tmp_path / "actor.log").read_text()

@@ -45,7 +45,7 @@ def test_final_weights_only_served_not_published_still_end_the_evaluation(tmp_pa
             assert not run_dir.results.exists(), "the evaluator ended on weights that were not final"
 
             learner.serve_final(PolicyWeights.from_body(learner.weights.to_body() | {"version": 1, "env_steps": FINAL_ENV_STEPS}))
-            learner.serve_until(lambda: evaluator.poll() is not None, "the evaluator's exit", evaluator)
+            learner.serve_until_exit(evaluator)
     assert evaluator.returncode == 0, (tmp_path / "evaluator.log").read_text()
     results = run_dir.read_results()
     assert results["env_steps"] == FINAL_ENV_STEPS
