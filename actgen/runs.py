@@ -132,6 +132,14 @@ class RunDir:
         return self.metrics_dir / f"{label}.csv"
 
     @property
+    def episodes_dir(self) -> Path:
+        return self.path / "episodes"
+
+    def episodes_table(self, label: str) -> Path:
+        """One actor's finished episodes, one row each (`actor-0`, ...: `actgen.record.episode_table`)."""
+        return self.episodes_dir / f"{label}.csv"
+
+    @property
     def plots_dir(self) -> Path:
         """The learning curves `actgen plot` draws from the metrics tables."""
         return self.path / "plots"

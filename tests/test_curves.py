@@ -1,12 +1,14 @@
 """Curves outside the viewer (issue 21 item 3): every metrics message a service's node publishes is
-also appended to its CSV table in the run directory; the tables read back in time order, a row
-cut short by a crash skipped; `actgen plot` draws the learning curves from them as PNG files."""
+also appended to its CSV table in the run directory, and each actor's finished episodes to its
+episode table; the tables read back in time order, a row cut short by a crash skipped; `actgen
+plot` draws the learning curves from them as PNG files."""
 
 from __future__ import annotations
 
 import csv
 import struct
 
+import numpy as np
 import pytest
 
 from actgen.bus import schemas
@@ -15,6 +17,8 @@ from actgen.bus.session import open_session
 from actgen.cli import main
 from actgen.config import BusConfig
 from actgen.errors import UserError
+from actgen.envs.vector import EpisodeSummary
+from actgen.record.episode_table import EPISODE_COLUMNS, EpisodeTableWriter, read_episodes
 from actgen.record.metrics_table import COLUMNS, MetricsTableWriter, read_metrics, table_label
 from actgen.record.plots import FIGURES, plot_curves
 from actgen.runs import RunDir
@@ -143,15 +147,44 @@ def test_plot_leaves_out_figures_without_data_and_refuses_a_directory_without_ta
     assert "actgen: error: no metrics tables in" in capsys.readouterr().err
 
 
-def test_what_a_node_keeps_in_its_table_alone_is_there_and_never_on_the_bus(tmp_path):
-    """Each finished episode's figures go to the actor's table (the viewer's episode curves), not into its metrics."""
-    run = RunDir(tmp_path / "run")
-    address = f"tcp/127.0.0.1:{free_loopback_port()}"
-    with open_session(BusConfig(mode="router", listen=[address])), open_session(BusConfig(connect=[address])) as session:
-        actor = service_node(session, run, "actor", "actor-0")
-        actor.keep_in_table(7, {"episode/return": 1.25, "episode/length": 12.0})
-        actor.close()
-    table = read_metrics(run.metrics_dir)
-    (returns,) = table.series("episode/return", "actor")
-    assert (returns.steps.tolist(), returns.values.tolist(), returns.source) == ([7], [1.25], "actor/actor-0")
-    assert sorted(table.names()) == ["episode/length", "episode/return"]
+def finished(env_index: int, episode_return: float, score: float, length: int) -> EpisodeSummary:
+    return EpisodeSummary(env_index, episode_return, score, length, np.arange(3))
+
+
+def test_episode_tables_read_back_each_episode_exactly_in_time_order(tmp_path):
+    run = RunDir(tmp_path)
+    first = EpisodeTableWriter(run.episodes_table("actor-0"))
+    first.append(20.0, 3, [finished(1, 0.1 + 0.2, 1.0, 12), finished(0, -0.25, 0.0, 50)])
+    first.close()
+    again = EpisodeTableWriter(run.episodes_table("actor-0"))  # a restarted actor appends
+    again.append(30.5, 0, [finished(2, 10.01, 1.0, 7)])
+    again.close()
+    other = EpisodeTableWriter(run.episodes_table("actor-1"))
+    other.append(25.25, 4, [finished(0, 2.0, 0.5, 9)])
+    other.close()
+    with run.episodes_table("actor-0").open() as file:
+        assert file.readline().strip() == ",".join(EPISODE_COLUMNS)
+    table = read_episodes(run.episodes_dir)
+    assert len(table) == 4
+    assert table.actors.tolist() == ["actor-0", "actor-0", "actor-1", "actor-0"]
+    assert table.times.tolist() == [20.0, 20.0, 25.25, 30.5]
+    assert table.versions.tolist() == [3, 3, 4, 0] and table.envs.tolist() == [1, 0, 0, 2]
+    assert table.returns.tolist() == [0.1 + 0.2, -0.25, 2.0, 10.01]  # repr round-trips a float64 exactly
+    assert table.scores.tolist() == [1.0, 0.0, 0.5, 1.0] and table.lengths.tolist() == [12, 50, 9, 7]
+
+
+def test_an_episode_row_cut_short_is_skipped_and_a_metrics_table_is_not_an_episode_table(tmp_path):
+    run = RunDir(tmp_path)
+    writer = EpisodeTableWriter(run.episodes_table("actor-0"))
+    writer.append(1.0, 1, [finished(0, 1.0, 1.0, 5)])
+    writer.close()
+    with run.episodes_table("actor-0").open("a") as file:
+        file.write("2.000,1,1,0.")
+    assert read_episodes(run.episodes_dir).lengths.tolist() == [5]
+    (tmp_path / "empty").mkdir()
+    assert len(read_episodes(tmp_path / "empty")) == 0
+    metrics = MetricsTableWriter(run.metrics_table("actor-0"))
+    metrics.append(1.0, 1, "actor", "actor-0", {"episode_return": 1.0})
+    metrics.close()
+    with pytest.raises(UserError, match="is not an episode table"):
+        read_episodes(run.metrics_table("actor-0"))

@@ -17,7 +17,7 @@ from actgen.ppo.learner import run_policy_weights
 from actgen.runs import MAX_CHANGES_SHOWN, RunDir
 
 ROOT = Path(__file__).resolve().parents[1]
-NAMED = {"datasets": "<env>", "log": "<service>", "metrics_table": "<service>"}
+NAMED = {"datasets": "<env>", "log": "<service>", "metrics_table": "<service>", "episodes_table": "<actor>"}
 """The RunDir methods that take a name, and the placeholder the README writes for it."""
 
 

@@ -33,6 +33,7 @@ from actgen.config import BusConfig, RunConfig, load_config
 from actgen.embedding.table import EmbeddingTable
 from actgen.cli import main
 from actgen.ppo.learner import load_checkpoint_state
+from actgen.record.episode_table import read_episodes
 from actgen.record.metrics_table import read_metrics
 from actgen.record.plots import FIGURES
 from actgen.record.reader import read_messages, recording_files
@@ -166,6 +167,18 @@ def test_smoke_run_tables_hold_every_metric_recorded_and_plot_draws_them(smoke, 
     assert recorded and recorded <= in_tables
     assert main(["plot", "--run", str(run), "--out", str(tmp_path)]) == 0
     assert {path.stem for path in tmp_path.glob("*.png")} == {figure.file for figure in FIGURES}
+
+
+def test_smoke_run_episode_tables_hold_the_episodes_the_actors_published(smoke):
+    run = RunDir(smoke["dir"])
+    episodes = read_episodes(run.episodes_dir)
+    assert {path.stem for path in run.episodes_dir.glob("*.csv")} == {"actor-0", "actor-1"}
+    in_tables = set(zip(episodes.actors.tolist(), episodes.versions.tolist(), episodes.envs.tolist(), episodes.returns.tolist(),
+                        episodes.scores.tolist(), episodes.lengths.tolist()))
+    bodies = [message.body() for message in read_messages(recording_files([run.record_dir()])) if message.topic.startswith("episodes/")]
+    recorded = {(body["actor"], body["version"], body["env_index"], body["episode_return"], body["score"], body["length"]) for body in bodies}
+    assert recorded and recorded <= in_tables
+    assert np.all((episodes.scores == 0.0) | (episodes.scores == 1.0)) and np.all(episodes.lengths >= 1)
 
 
 class LiveRun:

@@ -145,12 +145,6 @@ class Node:
         if self.metrics_table is not None:
             self.metrics_table.append(body["time"], step, self.service, self.instance, body["values"])
 
-    def keep_in_table(self, step: int, values: dict[str, float]) -> None:
-        """Keep `values` in the node's metrics table without publishing them as metrics (figures
-        that travel on a topic of their own, such as each finished episode's)."""
-        if self.metrics_table is not None:
-            self.metrics_table.append(time.time(), step, self.service, self.instance, values)
-
     def publish_new_rejections(self, step: int) -> None:
         """Publish the rejection counts if they grew since the last metrics (for loops that wait)."""
         now = time.monotonic()

@@ -23,24 +23,16 @@ Reading (for `actgen plot` and reports):
 
 from __future__ import annotations
 
-import csv
-import logging
 import math
-import time
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TextIO
 
 import numpy as np
 
-from actgen.errors import UserError
+from actgen.record.csv_table import FLUSH_SECONDS, CsvTableWriter, read_table_rows, table_files
 
 COLUMNS = ("time", "step", "service", "instance", "name", "value")
-FLUSH_SECONDS = 1.0
-"""Rows are written to the file at most this long after they are appended."""
-
-log = logging.getLogger("actgen.metrics")
 
 
 def table_label(service: str, instance: str) -> str:
@@ -51,63 +43,16 @@ def table_label(service: str, instance: str) -> str:
     return instance if instance.startswith(f"{service}-") else f"{service}-{instance}"
 
 
-class MetricsTableWriter:
-    """Appends one service instance's metrics to its CSV table, flushed about once a second.
-
-    A table that cannot be written (a full disk, a directory gone) is given up with one warning:
-    the service it belongs to carries on. Rows appended after `close` are dropped.
-    """
+class MetricsTableWriter(CsvTableWriter):
+    """Appends one service instance's metrics to its CSV table, flushed about once a second
+    (`actgen.record.csv_table.CsvTableWriter`)."""
 
     def __init__(self, path: str | Path, flush_seconds: float = FLUSH_SECONDS):
-        self.path = Path(path)
-        self.flush_seconds = flush_seconds
-        self._file: TextIO | None = None
-        self._writer = None
-        self._flushed_at = time.monotonic()
-        self._stopped = False
+        super().__init__(path, COLUMNS, flush_seconds)
 
     def append(self, published_at: float, step: int, service: str, instance: str, values: Mapping[str, float]) -> None:
         """One row per value of a metrics message."""
-        if self._stopped:
-            return
-        try:
-            writer = self._open()
-            writer.writerows((repr(published_at), step, service, instance, name, repr(float(value))) for name, value in values.items())
-            if time.monotonic() - self._flushed_at >= self.flush_seconds:
-                self.flush()
-        except OSError as error:
-            self._give_up(error)
-
-    def flush(self) -> None:
-        if self._file is not None and not self._stopped:
-            try:
-                self._file.flush()
-            except OSError as error:
-                self._give_up(error)
-        self._flushed_at = time.monotonic()
-
-    def close(self) -> None:
-        self.flush()
-        self._stopped = True
-        if self._file is not None:
-            try:
-                self._file.close()
-            except OSError:
-                pass  # already reported by the flush that failed
-            self._file = None
-
-    def _open(self):
-        if self._writer is None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._file = self.path.open("a", newline="")
-            self._writer = csv.writer(self._file)
-            if self._file.tell() == 0:
-                self._writer.writerow(COLUMNS)
-        return self._writer
-
-    def _give_up(self, error: OSError) -> None:
-        self._stopped = True
-        log.warning("no longer writing metrics to %s: %s", self.path, error)
+        self.append_rows((repr(published_at), step, service, instance, name, repr(float(value))) for name, value in values.items())
 
 
 @dataclass(frozen=True)
@@ -169,7 +114,7 @@ class MetricsTable:
 def read_metrics(paths: str | Path | Iterable[str | Path]) -> MetricsTable:
     """The metrics tables at `paths` (CSV files, or directories of them: a run's `metrics/`),
     together in time order. A last line cut short (a service killed while writing) is skipped."""
-    rows = [row for path in _table_files(paths) for row in _read_rows(path)]
+    rows = [row for path in table_files(paths) for row in read_table_rows(path, COLUMNS, _parse_row, "a metrics table")]
     rows.sort(key=lambda row: row[0])
     columns = list(zip(*rows)) if rows else [()] * len(COLUMNS)
     times, steps, services, instances, names, values = columns
@@ -177,22 +122,6 @@ def read_metrics(paths: str | Path | Iterable[str | Path]) -> MetricsTable:
                         np.array(instances, dtype=str), np.array(names, dtype=str), np.array(values, dtype=np.float64))
 
 
-def _table_files(paths: str | Path | Iterable[str | Path]) -> list[Path]:
-    given = [Path(paths)] if isinstance(paths, (str, Path)) else [Path(path) for path in paths]
-    return [file for path in given for file in (sorted(path.glob("*.csv")) if path.is_dir() else [path])]
-
-
-def _read_rows(path: Path) -> list[tuple[float, int, str, str, str, float]]:
-    with path.open(newline="") as file:
-        reader = csv.reader(file)
-        header = next(reader, None)
-        if header is not None and tuple(header) != COLUMNS:
-            raise UserError(f"{path} is not a metrics table: its columns are {header}, not {list(COLUMNS)}")
-        rows = []
-        for row in reader:
-            try:
-                published_at, step, service, instance, name, value = row
-                rows.append((float(published_at), int(step), service, instance, name, float(value)))
-            except ValueError:  # a row cut short by a crash
-                continue
-        return rows
+def _parse_row(row: list[str]) -> tuple[float, int, str, str, str, float]:
+    published_at, step, service, instance, name, value = row
+    return float(published_at), int(step), service, instance, name, float(value)

@@ -20,6 +20,8 @@ from actgen.policy.agent import Agent
 from actgen.policy.build import make_policy, policy_embeddings
 from actgen.ppo.rollout import EpisodeReport, RolloutCollector, RolloutPacer
 from actgen.ppo.weights import PolicyWeights
+from actgen.record.episode_table import EpisodeTableWriter
+from actgen.record.metrics_table import table_label
 from actgen.runs import RunDir
 from services.common import LearnerWeights, fetch_embeddings
 
@@ -44,6 +46,7 @@ def actor_seed(run_seed: int, instance: str) -> int:
 class ActorService:
     def __init__(self, node: Node, run: RunConfig, run_dir: RunDir, instance: str):
         self.node, self.run_config, self.instance = node, run, instance
+        self.episode_table = EpisodeTableWriter(run_dir.episodes_table(table_label("actor", instance)))
 
     def run(self) -> None:
         run, node = self.run_config, self.node
@@ -64,8 +67,11 @@ class ActorService:
         if latest is None:
             return
         self._adopt(latest)
-        self._loop(RolloutCollector(self.env, run.ppo.rollout_steps, self.instance, seed))
-        self.env.close()
+        try:
+            self._loop(RolloutCollector(self.env, run.ppo.rollout_steps, self.instance, seed))
+        finally:
+            self.episode_table.close()
+            self.env.close()
 
     def _loop(self, collector: RolloutCollector) -> None:
         node = self.node
@@ -100,8 +106,7 @@ class ActorService:
             self.rollouts.put(self.last_rollout[1])
             for episode in finished:
                 episodes.put(encode(schemas.EPISODE, EpisodeReport(self.instance, self.version, episode).to_body()))
-                node.keep_in_table(self.version, {"episode/return": episode.episode_return, "episode/score": episode.score,
-                                                  "episode/length": float(episode.length)})
+            self.episode_table.append(time.time(), self.version, finished)
             steps += rollout.env_steps
             elapsed = time.perf_counter() - started
             node.publish_metrics(collector.sequence, self._metrics(finished, steps / elapsed, 1.0 - collecting / elapsed))
