@@ -26,9 +26,11 @@ LAUNCH_TIMEOUT_SECONDS = 600
 
 @pytest.fixture(scope="module")
 def source(tmp_path_factory) -> RunDir:
-    """A gridworld smoke run whose embedder has finished (the CLI's `actgen embed`)."""
+    """A gridworld smoke run whose embedder has finished (the CLI's `actgen embed`), on one thread
+    where the preset says two: the embeddings do not depend on how many threads made them (and two
+    would fight whatever else the machine runs)."""
     run = tmp_path_factory.mktemp("source") / "run"
-    assert cli_main(["embed", "--env", "gridworld", "--preset", "smoke", "--run", str(run), "--quiet"]) == 0
+    assert cli_main(["embed", "--env", "gridworld", "--preset", "smoke", "--run", str(run), "--quiet", "--set", "embedding.torch_threads=1"]) == 0
     return RunDir(run)
 
 

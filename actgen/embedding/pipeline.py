@@ -21,7 +21,7 @@ import numpy as np
 import safetensors.torch
 import torch
 
-from actgen.config import RunConfig
+from actgen.config import EMBEDDING_PROGRESS_FIELDS, HOW_RUN_FIELDS, RunConfig
 from actgen.devices import resolve_device
 from actgen.embedding.clusters import equal_size_clusters
 from actgen.embedding.codecs import SampleCodec
@@ -143,8 +143,9 @@ def make_model(run: RunConfig, codec: SampleCodec, steps: int) -> torch.nn.Modul
 
 
 def _fingerprint(run: RunConfig, dataset: ActionDataset) -> str:
-    """What a trained embedder depends on (training length excluded, so that it can be extended)."""
-    settings = run.embedding.model_dump(exclude={"epochs", "checkpoint_every", "device", "clusters"})
+    """What a trained embedder depends on: training length excluded, so that it can be extended,
+    and where and on how many threads it ran, as `actgen.config.embedding_changes` leaves them out."""
+    settings = run.embedding.model_dump(exclude={"epochs", "clusters", *EMBEDDING_PROGRESS_FIELDS, *HOW_RUN_FIELDS})
     return json.dumps({"seed": run.seed, "embedding": settings, "env": run.env_section().model_dump(), "dataset": dataset.manifest.to_json()}, sort_keys=True)
 
 
