@@ -6,6 +6,7 @@ import itertools
 
 import numpy as np
 import pytest
+import torch
 
 from actgen.datasets import CACHE_VARIABLE
 from actgen.envs.gridworld.dynamics import RIVER_INDICES, SIZE
@@ -30,13 +31,16 @@ def all_layouts() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return vertical, river, opening
 
 
-@pytest.fixture
-def one_torch_thread():
-    """Torch on one thread for the test: float sums split over threads vary from call to call, and
-    on a shared machine a second thread mostly waits for the first."""
-    import torch
-
-    threads = torch.get_num_threads()
+def pytest_configure(config: pytest.Config) -> None:
+    """Torch in the test process runs on one thread (the services the tests start set their own,
+    as in a run; a test that wants more asks for them). Float sums split over threads vary from
+    call to call, and on a busy machine a second thread mostly waits: with two, a tiny HVAE's 150
+    epochs took 300 s beside a training run, with one 4 to 10 s."""
     torch.set_num_threads(1)
+
+
+@pytest.fixture(autouse=True)
+def torch_back_on_one_thread():
+    """After each test, one thread again: an in-process `actgen embed` sets the run's own."""
     yield
-    torch.set_num_threads(threads)
+    torch.set_num_threads(1)

@@ -20,9 +20,6 @@ from actgen.embedding.vae import TrajectoryVAE
 LOG_2PI = math.log(2 * math.pi)
 
 
-pytestmark = pytest.mark.usefixtures("one_torch_thread")
-
-
 @pytest.mark.parametrize(("size", "widths", "features"), [
     (48, [48, 24, 12, 6, 3], 32 * 3 * 3),  # the reference's 288 features at 48 and 84
     (84, [84, 42, 21, 11, 6, 3], 32 * 3 * 3),

@@ -24,11 +24,6 @@ def run():
     return smoke_config("ppo.epochs=1", "ppo.minibatches=2", "ppo.rollout_steps=32", "actor.envs_per_actor=4")
 
 
-@pytest.fixture(autouse=True)
-def one_thread(one_torch_thread):
-    """Updates are compared bit for bit."""
-
-
 @pytest.fixture(scope="module")
 def table(run):
     return ground_truth_table(run)
