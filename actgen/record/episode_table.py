@@ -8,8 +8,9 @@ run directory, written as the actor goes.
 `version` the weights version that played it, `env` the index of the env in the actor's vector,
 `score` the environment's metric (success, click-through rate, height). These are the figures of
 the actor's `episodes/<actor>` messages (`actgen.bus.schemas.EPISODE`), without the action set,
-kept in a table of their own so that the metrics tables stay one row per metrics message: an
-actor finishes up to tens of thousands of episodes for each of its metrics messages.
+kept in a table of their own so that the metrics tables hold the metrics messages only: an actor
+finishes dozens of episodes for each of its metrics messages, one a rollout (Seesaw, 16 envs x 64
+steps: 54).
 
 Reading (for a training curve per episode):
 
