@@ -1,5 +1,5 @@
 """The PPO update of actgen/ppo/update.py (observations prepared once per update, the utility
-head's [B, K, hidden] tensor made once) against the plain one of actgen/ppo/reference.py on a
+head's [B, K, hidden] tensor made a cache-sized block at a time) against the plain one of actgen/ppo/reference.py on a
 fixed batch of real grid-world rollouts: the same losses and gradients, bit for bit on one thread
 (what the learner runs on) and to float tolerance on two; a whole update the same bit for bit with
 the same optimizer, and close to it with the learner's fused Adam."""
@@ -15,6 +15,8 @@ import numpy as np
 import pytest
 import torch
 
+from actgen.policy import utility
+from actgen.policy.utility import SetUtilities, rows_per_block, set_utilities
 from actgen.ppo.learner import PPOLearner
 from actgen.ppo.reference import PLAIN, plain_optimizer, plain_prepare
 from actgen.ppo.update import PREPARED_ONCE, Batch, UpdatePath, make_optimizer, ppo_terms, ppo_update
@@ -91,6 +93,8 @@ def test_the_batch_exercises_the_utility_head(trained):
     assert learner.policy.onehot_codes and learner.policy.normalize_observations
     assert batch.action_sets.shape[1] == learner.run.sampling.set_size
     assert float(learner.policy.obs_norm.var.min()) != 1.0
+    half_batch = len(batch) // 2
+    assert rows_per_block(half_batch, batch.action_sets.shape[1], learner.run.policy.hidden_dim, torch.device("cpu")) < half_batch
 
 
 def test_losses_and_gradients_match_the_plain_update(trained, threads):
@@ -145,3 +149,50 @@ def test_one_hot_codes_are_prepared_to_the_same_bits_as_the_normalised_one_hot_b
     prepared = learner.policy.prepare(batch.obs)
     assert torch.equal(prepared, plain_prepare(learner.policy, batch.obs))
     assert len(torch.unique(prepared)) > 2  # normalised, not raw 0 and 1
+
+
+@pytest.fixture
+def small_blocks(monkeypatch):
+    """Blocks of 2 rows for sets of 3 actions of width 5 (the last block of 7 rows holds 1)."""
+    monkeypatch.setattr(utility, "HIDDEN_BLOCK_ELEMENTS", 2 * 3 * 5)
+    monkeypatch.setattr(utility, "BLOCK_PAIRS_MULTIPLE", 1)
+
+
+def head_inputs(dtype: torch.dtype) -> tuple[torch.Tensor, ...]:
+    """States' parts [7, 5], a table of 4 action keys (so that sets repeat actions), sets [7, 3],
+    the output layer's weight [1, 5] and bias [1]."""
+    generator = torch.Generator().manual_seed(3)
+    state_part = torch.randn(7, 5, generator=generator, dtype=dtype, requires_grad=True)
+    keys = torch.randn(4, 5, generator=generator, dtype=dtype, requires_grad=True)
+    action_sets = torch.randint(4, (7, 3), generator=generator)
+    weight = torch.randn(1, 5, generator=generator, dtype=dtype, requires_grad=True)
+    bias = torch.randn(1, generator=generator, dtype=dtype, requires_grad=True)
+    return state_part, keys, action_sets, weight, bias
+
+
+def test_the_blocked_utility_heads_gradients_are_the_derivatives_of_its_values(small_blocks):
+    assert rows_per_block(7, 3, 5, torch.device("cpu")) == 2
+    assert torch.autograd.gradcheck(SetUtilities.apply, head_inputs(torch.float64))
+
+
+def test_the_blocked_utility_head_is_the_papers_formula(small_blocks):
+    """w · ReLU(W_s h(s) + W_a P c) + b for every (state, action) pair, its gradients those of
+    the formula written out by advanced indexing."""
+    state_part, keys, action_sets, weight, bias = head_inputs(torch.float32)
+    output_layer = torch.nn.Linear(5, 1)
+    with torch.no_grad():
+        output_layer.weight.copy_(weight)
+        output_layer.bias.copy_(bias)
+    upstream = torch.randn(7, 3, generator=torch.Generator().manual_seed(4))
+    leaves = (state_part, keys, output_layer.weight, output_layer.bias)
+
+    def values_and_gradients(head: Callable[[], torch.Tensor]) -> tuple[torch.Tensor, list[torch.Tensor]]:
+        utilities = head()
+        gradients = torch.autograd.grad((utilities * upstream).sum(), leaves)
+        return utilities.detach(), list(gradients)
+
+    formula = values_and_gradients(lambda: (torch.relu(state_part.unsqueeze(1) + keys[action_sets]) @ output_layer.weight.t() + output_layer.bias).squeeze(-1))
+    blocked = values_and_gradients(lambda: set_utilities(state_part, keys, action_sets, output_layer))
+    torch.testing.assert_close(blocked[0], formula[0])
+    for mine, expected in zip(blocked[1], formula[1]):
+        torch.testing.assert_close(mine, expected)

@@ -21,7 +21,7 @@ available one, however the env defines it.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import gymnasium as gym
@@ -264,9 +264,9 @@ class UtilityPolicy(StateActorCritic):
         """Utilities of `action_sets` [B, K] (global ids indexing `keys`) in prepared states `x`."""
         state = self.actor_body(x)
         if not self.params_given_choice:
-            return self.outputs(x, state, self.utility_out(utility_hidden(self.utility_state(state), keys, action_sets)).squeeze(-1), with_value)
+            return self.outputs(x, state, set_utilities(self.utility_state(state), keys, action_sets, self.utility_out), with_value)
         utility_keys, tool_features = keys.chunk(2, dim=1)
-        utilities = self.utility_out(utility_hidden(self.utility_state(state), utility_keys, action_sets)).squeeze(-1)
+        utilities = set_utilities(self.utility_state(state), utility_keys, action_sets, self.utility_out)
 
         def params_given(choice: torch.Tensor) -> Beta:
             chosen = action_sets.gather(1, choice.view(-1, 1)).squeeze(1)
@@ -282,38 +282,72 @@ class UtilityPolicy(StateActorCritic):
         return PolicyOutput(logits, self.optional_value(x, state, with_value), self.param_distribution(state))
 
 
-class RowLookup(torch.autograd.Function):
-    """rows[ids] for a table [A, H] and ids [...]: [..., H]. Its backward adds each looked-up
-    row's gradient into its row of the table with index_add_, in the ids' order, which on the CPU
-    is about twice as fast as the embedding lookup's sorting backward and gives the same sums
-    (tests/test_update_equivalence.py)."""
+class SetUtilities(torch.autograd.Function):
+    """w · ReLU(state_part[b] + keys[action_sets[b, k]]) + bias for states `state_part` [B, H], a
+    table of action keys [A, H] and sets `action_sets` [B, K]: the utilities [B, K].
+
+    The [B, K, H] hidden tensor between the two is the largest of the update (6.5 MB for 512
+    states, sets of 50 and 64 units), and each elementwise pass over it went to memory. Here it is
+    made a block of rows at a time, small enough to stay in a core's cache, in the forward and
+    again in the backward, which keeps none of it: the same values and gradients as the whole
+    tensor's (bit for bit on one thread here: tests/test_update_equivalence.py) for far fewer
+    bytes moved (docs/gridworld.md, "Time to score", has the times). The keys' gradient is summed
+    with index_add_, in the ids' order."""
 
     @staticmethod
-    def forward(ctx, rows: torch.Tensor, ids: torch.Tensor) -> torch.Tensor:
-        ctx.save_for_backward(ids)
-        ctx.table_rows = rows.shape[0]
-        looked_up = rows.new_empty(*ids.shape, rows.shape[1])  # not a view, so that callers may change it in place
-        torch.index_select(rows, 0, ids.reshape(-1), out=looked_up.view(-1, rows.shape[1]))
-        return looked_up
+    def forward(ctx, state_part: torch.Tensor, keys: torch.Tensor, action_sets: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor) -> torch.Tensor:
+        utilities = state_part.new_empty(action_sets.shape)
+        for rows, hidden in _hidden_blocks(state_part, keys, action_sets):
+            torch.addmm(bias, hidden.view(-1, hidden.shape[-1]), weight.t(), out=utilities[rows].view(-1, 1))
+        ctx.save_for_backward(state_part, keys, action_sets, weight)
+        return utilities
 
     @staticmethod
-    def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor, None]:
-        (ids,) = ctx.saved_tensors
-        width = grad.shape[-1]
-        table = grad.new_zeros(ctx.table_rows, width)
-        return table.index_add_(0, ids.reshape(-1), grad.reshape(-1, width)), None
+    def backward(ctx, grad: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, None, torch.Tensor, torch.Tensor]:
+        state_part, keys, action_sets, weight = ctx.saved_tensors
+        width = keys.shape[1]
+        grad_state, grad_keys, grad_weight = torch.empty_like(state_part), torch.zeros_like(keys), torch.zeros(width, dtype=weight.dtype, device=weight.device)
+        for rows, hidden in _hidden_blocks(state_part, keys, action_sets):
+            grad_rows = grad[rows]
+            grad_weight.addmv_(hidden.view(-1, width).t(), grad_rows.reshape(-1))
+            grad_hidden = torch.mul(grad_rows.unsqueeze(-1), weight.view(-1)).mul_(hidden.sign_())  # ReLU's backward: 0 where it gave 0
+            torch.sum(grad_hidden, dim=1, out=grad_state[rows])
+            grad_keys.index_add_(0, action_sets[rows].reshape(-1), grad_hidden.view(-1, width))
+        return grad_state, grad_keys, None, grad_weight.view_as(weight), grad.sum().reshape(1)
 
 
-def utility_hidden(state_part: torch.Tensor, keys: torch.Tensor, action_sets: torch.Tensor) -> torch.Tensor:
-    """ReLU(state_part + keys[action_sets]) [B, K, hidden], for `state_part` [B, hidden].
+HIDDEN_BLOCK_ELEMENTS = 1 << 18
+"""Elements of one block of `SetUtilities`' hidden tensor on a CPU (1 MiB, a core's L2 cache here)."""
+BLOCK_PAIRS_MULTIPLE = 64
+"""A block's (state, action) pairs are a multiple of this, so that the output layer's matrix
+product tiles each block as it tiles the whole batch, and rounds each utility alike."""
 
-    The one [B, K, hidden] tensor of the utility head's forward is made once (`RowLookup`) and
-    added to and rectified in place, where torch.relu(state_part.unsqueeze(1) + keys[action_sets])
-    makes three, and backs the gather up through index_put, which on more than one thread sums in
-    no fixed order. The values and gradients are the same to float tolerance, bit for bit on one
-    thread (tests/test_update_equivalence.py); docs/gridworld.md, "Time to score", has the times.
-    """
-    return RowLookup.apply(keys, action_sets).add_(state_part.unsqueeze(1)).relu_()
+
+def rows_per_block(count: int, set_size: int, width: int, device: torch.device) -> int:
+    """Rows of `SetUtilities`' blocks: as many as HIDDEN_BLOCK_ELEMENTS hold on a CPU, rounded
+    down to a whole multiple of BLOCK_PAIRS_MULTIPLE pairs; all of them on an accelerator, whose
+    memory is not a CPU cache."""
+    if device.type != "cpu":
+        return max(count, 1)
+    step = BLOCK_PAIRS_MULTIPLE // math.gcd(set_size, BLOCK_PAIRS_MULTIPLE)
+    return max(step, HIDDEN_BLOCK_ELEMENTS // max(set_size * width, 1) // step * step)
+
+
+def _hidden_blocks(state_part: torch.Tensor, keys: torch.Tensor, action_sets: torch.Tensor) -> Iterator[tuple[slice, torch.Tensor]]:
+    """ReLU(state_part[rows] + keys[action_sets[rows]]) [rows, K, H], a block of rows at a time."""
+    count, set_size = action_sets.shape
+    width = keys.shape[1]
+    per_block = rows_per_block(count, set_size, width, state_part.device)
+    for start in range(0, count, per_block):
+        rows = slice(start, start + per_block)
+        hidden = keys.index_select(0, action_sets[rows].reshape(-1)).view(-1, set_size, width)
+        yield rows, hidden.add_(state_part[rows].unsqueeze(1)).relu_()
+
+
+def set_utilities(state_part: torch.Tensor, keys: torch.Tensor, action_sets: torch.Tensor, out: nn.Linear) -> torch.Tensor:
+    """The utilities [B, K] of sets `action_sets` [B, K] (ids of `keys` rows) by the output layer
+    `out` (hidden -> 1) over ReLU(state_part + keys): `SetUtilities`."""
+    return SetUtilities.apply(state_part, keys, action_sets, out.weight, out.bias)
 
 
 def log_prob_and_entropy(output: PolicyOutput, choice: torch.Tensor, params: torch.Tensor, continuous_entropy_coef: float) -> tuple[torch.Tensor, torch.Tensor]:
