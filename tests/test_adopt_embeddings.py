@@ -5,6 +5,7 @@ with settings it does not have."""
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -14,6 +15,7 @@ import pytest
 
 from actgen.cli import main as cli_main
 from actgen.config import embedding_changes, load_config
+from actgen.embedding.fingerprint import same_embedder
 from actgen.embedding.pipeline import build_embeddings
 from actgen.embedding.table import EmbeddingTable
 from actgen.envs.suite import get_suite
@@ -59,6 +61,48 @@ def test_an_adopted_embedder_is_loaded_not_trained_again(source, tmp_path):
                                         "wall_seconds": json.loads(source.embedding_quality.read_text())["wall_seconds"]}
     assert not (run.embedder_dir / "checkpoint.pt").exists()
     run.adopt_embeddings(source.path)  # resuming the same run adopts nothing new
+
+
+def source_with_fingerprint(source: RunDir, path: Path, **embedding_settings) -> RunDir:
+    """A copy of `source` whose embedder description says it was trained with `embedding_settings`
+    (as well as, or instead of, its own)."""
+    shutil.copytree(source.path, path, symlinks=True)
+    copy = RunDir(path)
+    description = json.loads(copy.embedder_description.read_text())
+    fingerprint = json.loads(description["fingerprint"])
+    fingerprint["embedding"].update(embedding_settings)
+    description["fingerprint"] = json.dumps(fingerprint, sort_keys=True)
+    copy.embedder_description.write_text(json.dumps(description))
+    return copy
+
+
+def test_an_embedder_whose_fingerprint_still_holds_its_thread_count_is_loaded_not_trained_again(source, tmp_path):
+    """Embedders saved before 2026-12-24 wrote `embedding.torch_threads` into their fingerprint."""
+    older = source_with_fingerprint(source, tmp_path / "older", torch_threads=2)
+    run = prepared(tmp_path / "adopting")
+    run.adopt_embeddings(older.path)
+    table = build_embeddings(run.read_config(), get_suite("gridworld"), run.path, progress=False)
+    np.testing.assert_array_equal(table.vectors, EmbeddingTable.load(source.embeddings).vectors)
+    assert run.adopted_embeddings()["run"] == str(older.path.resolve())
+
+
+def test_an_adopted_embedder_trained_otherwise_is_refused_not_trained_again(source, tmp_path):
+    instance_dim = load_config("gridworld", "smoke").embedding.instance_dim
+    other = source_with_fingerprint(source, tmp_path / "other", instance_dim=instance_dim + 1)
+    run = prepared(tmp_path / "adopting")
+    run.adopt_embeddings(other.path)
+    with pytest.raises(UserError, match="the embedder adopted from .* was trained with other settings"):
+        build_embeddings(run.read_config(), get_suite("gridworld"), run.path, progress=False)
+    assert not run.embedder_checkpoint.exists()
+
+
+def test_fingerprints_agree_on_what_the_embedder_learned_from():
+    current = json.dumps({"seed": 1, "embedding": {"action_dim": 8}, "env": {}}, sort_keys=True)
+    assert same_embedder(json.dumps({"seed": 1, "embedding": {"action_dim": 8, "torch_threads": 2, "device": "cpu"}, "env": {}}), current)
+    assert not same_embedder(json.dumps({"seed": 1, "embedding": {"action_dim": 9}, "env": {}}), current)
+    assert not same_embedder(json.dumps({"seed": 2, "embedding": {"action_dim": 8}, "env": {}}), current)
+    assert not same_embedder(None, current)
+    assert same_embedder("benchmark", "benchmark") and not same_embedder("benchmark", current)
 
 
 @pytest.mark.parametrize("overrides, seed, differs", [((), 7, "seed: 1 -> 7"), (("embedding.epochs=3",), None, "embedding.epochs: "),

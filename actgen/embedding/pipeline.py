@@ -21,15 +21,17 @@ import numpy as np
 import safetensors.torch
 import torch
 
-from actgen.config import EMBEDDING_PROGRESS_FIELDS, HOW_RUN_FIELDS, RunConfig
+from actgen.config import RunConfig
 from actgen.devices import resolve_device
 from actgen.embedding.clusters import equal_size_clusters
 from actgen.embedding.codecs import SampleCodec
+from actgen.embedding.fingerprint import embedder_fingerprint, same_embedder
 from actgen.embedding.hvae import HierarchicalVAE
 from actgen.embedding.table import EmbeddingTable
 from actgen.embedding.train import EmbedderTrainer, TrainingReport
 from actgen.datasets import ActionDataset
 from actgen.embedding.vae import TrajectoryVAE
+from actgen.errors import UserError
 from actgen.fileio import atomic_write_bytes, atomic_write_json
 from actgen.runs import RunDir
 from actgen.splits import Splits
@@ -114,7 +116,7 @@ def _learn(run: RunConfig, suite: ActionSource, dataset: ActionDataset, splits: 
     data = torch.from_numpy(dataset.gather(splits.train))
     codec = suite.sample_codec(run, dataset, splits.train)
     model = make_model(run, codec, trajectory_steps(codec, data)).to(device)
-    fingerprint = _fingerprint(run, dataset)
+    fingerprint = embedder_fingerprint(run, dataset)
     data = data.to(device)
     trainer = EmbedderTrainer(
         model, data, config, hierarchical=config.method == "hvae", seed=run.seed,
@@ -142,13 +144,6 @@ def make_model(run: RunConfig, codec: SampleCodec, steps: int) -> torch.nn.Modul
     return TrajectoryVAE(codec, config.action_dim, config.encoder_dim, config.hidden_dim, config.decoder_predicts_change, config.encoder, steps)
 
 
-def _fingerprint(run: RunConfig, dataset: ActionDataset) -> str:
-    """What a trained embedder depends on: training length excluded, so that it can be extended,
-    and where and on how many threads it ran, as `actgen.config.embedding_changes` leaves them out."""
-    settings = run.embedding.model_dump(exclude={"epochs", "clusters", *EMBEDDING_PROGRESS_FIELDS, *HOW_RUN_FIELDS})
-    return json.dumps({"seed": run.seed, "embedding": settings, "env": run.env_section().model_dump(), "dataset": dataset.manifest.to_json()}, sort_keys=True)
-
-
 def _save_model(model: torch.nn.Module, files: RunDir, description: dict[str, Any]) -> None:
     tensors = {name: tensor.detach().cpu().contiguous() for name, tensor in model.state_dict().items()}
     atomic_write_bytes(files.embedder_model, safetensors.torch.save(tensors))
@@ -161,9 +156,13 @@ def _finished_embeddings(run: RunConfig, suite: ActionSource, files: RunDir) -> 
     if not run.embedding.learned or not description.exists() or not files.embeddings.exists():
         return None
     saved = json.loads(description.read_text())
-    if saved.get("fingerprint") != _fingerprint(run, suite.dataset(run, files.path)) or saved["embedding"]["epochs"] != run.embedding.epochs:
-        return None
-    return EmbeddingTable.load(files.embeddings)
+    if same_embedder(saved.get("fingerprint"), embedder_fingerprint(run, suite.dataset(run, files.path))) and saved["embedding"]["epochs"] == run.embedding.epochs:
+        return EmbeddingTable.load(files.embeddings)
+    adopted = files.adopted_embeddings()
+    if adopted is not None:
+        raise UserError(f"the embedder adopted from {adopted['run']} was trained with other settings than this run's; "
+                        "start this run over (--restart) without --embeddings-from to train its own")
+    return None
 
 
 def _peak_rss_mib() -> float:

@@ -13,6 +13,7 @@ from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 from tqdm import tqdm
 
 from actgen.config import EmbeddingConfig
+from actgen.embedding.fingerprint import same_embedder
 from actgen.embedding.hvae import ElboTerms
 from actgen.errors import UserError
 from actgen.fileio import atomic_write_bytes
@@ -173,7 +174,7 @@ class EmbedderTrainer:
             state = torch.load(self.checkpoint, map_location=self.data.device, weights_only=True)
         except Exception as error:  # torch raises many types for a damaged file
             raise UserError(f"corrupt embedder checkpoint {self.checkpoint}: {error}; delete it to train from scratch") from None
-        if state.get("fingerprint") != self.fingerprint:
+        if not same_embedder(state.get("fingerprint"), self.fingerprint):
             raise UserError(f"embedder checkpoint {self.checkpoint} was made with other settings; delete it to train from scratch")
         self.model.load_state_dict(state["model"])
         if self.average is not None:
