@@ -1,8 +1,9 @@
 """The PPO update of actgen/ppo/update.py (observations prepared once per update, the utility
-head's [B, K, hidden] tensor made a cache-sized block at a time) against the plain one of actgen/ppo/reference.py on a
-fixed batch of real grid-world rollouts: the same losses and gradients, bit for bit on one thread
-(what the learner runs on) and to float tolerance on two; a whole update the same bit for bit with
-the same optimizer, and close to it with the learner's fused Adam."""
+head's [B, K, hidden] tensor made a cache-sized block at a time) against the plain one of
+actgen/ppo/reference.py on a fixed batch of real grid-world rollouts: the same losses and
+gradients, bit for bit on one thread (what the learner runs on) and to float tolerance on two; a
+whole update the same bit for bit with the same optimizer, and close to it with the learner's
+fused Adam. The blocked head alone against finite differences and the formula it computes."""
 
 from __future__ import annotations
 
