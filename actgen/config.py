@@ -403,9 +403,12 @@ computes: a run may resume with other values of them."""
 
 
 def setting_changes(saved: RunConfig, new: RunConfig) -> list[str]:
-    """`key: old -> new` (dotted keys) for every setting outside OPERATIONAL_SECTIONS that differs
-    between `saved` and `new`."""
-    return _changes(saved, new, lambda key: key.split(".", 1)[0] not in OPERATIONAL_SECTIONS)
+    """`key: old -> new` (dotted keys) for every setting that differs between `saved` and `new`,
+    but OPERATIONAL_SECTIONS and HOW_RUN_FIELDS: a run may resume on another device or thread
+    count (a checkpoint loads onto any device and the minibatch RNG is the CPU's; the updates'
+    rounding then differs from an uninterrupted run's)."""
+    return _changes(saved, new, lambda key: key.split(".", 1)[0] not in OPERATIONAL_SECTIONS
+                    and key.rsplit(".", 1)[-1] not in HOW_RUN_FIELDS)
 
 
 def _changes(old: RunConfig, new: RunConfig, counts: Callable[[str], bool]) -> list[str]:

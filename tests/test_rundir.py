@@ -156,7 +156,8 @@ def test_the_same_settings_resume_and_other_settings_are_refused_with_what_diffe
 
 def test_how_a_run_is_carried_out_may_change_on_a_resume(tmp_path):
     run = RunDir(tmp_path / "run").prepare(load_config("gridworld", "smoke"))
-    changed = load_config("gridworld", "smoke", ["record.rerun_url='rerun+http://127.0.0.1:9/proxy'", "supervision.max_restarts=1"])
+    changed = load_config("gridworld", "smoke", ["record.rerun_url='rerun+http://127.0.0.1:9/proxy'", "supervision.max_restarts=1",
+                                                  "ppo.device='cpu'", "learner.torch_threads=2", "embedding.torch_threads=1", "actor.torch_threads=2"])
     assert run.prepare(changed).read_config() == changed
 
 
