@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from matplotlib import rc_context
 from matplotlib.figure import Figure
 
 from actgen.config import RunConfig, preset_changes
@@ -39,6 +40,9 @@ T_975 = (12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 
 Z_975 = 1.959964
 SPLIT_COLUMNS = (("train", "train"), ("val", "validation"), ("test", "test"))
 FIGURE_FORMATS = ("png", "svg")
+SVG_ID_SALT = "actgen"
+"""Seeds the ids of an SVG's elements (random without it) and, with no date written, makes the
+same runs give the same file, so that a regenerated report's diff shows only what changed."""
 
 
 def t_quantile_975(dof: int) -> float:
@@ -345,6 +349,7 @@ def _save(figure: Figure, stem: Path) -> list[Path]:
     paths = [stem.with_suffix(f".{extension}") for extension in FIGURE_FORMATS]
     for path in paths:
         extension = path.suffix[1:]
-        metadata = {"Date": None} if extension == "svg" else None  # no date, so the same runs give the same file
-        atomic_write(path, lambda stream: figure.savefig(stream, format=extension, dpi=150, metadata=metadata))
+        metadata = {"Date": None} if extension == "svg" else None
+        with rc_context({"svg.hashsalt": SVG_ID_SALT}):
+            atomic_write(path, lambda stream: figure.savefig(stream, format=extension, dpi=150, metadata=metadata))
     return paths

@@ -163,3 +163,9 @@ def test_actgen_report_command(runs, tmp_path, capsys):
 def test_report_refuses_two_runs_of_the_same_group_and_seed(runs, tmp_path):
     copy = fake_run(tmp_path / "again", 1)
     assert main(["report", str(runs[0]), str(copy), "--out", str(tmp_path / "out")]) == 2
+
+
+def test_the_same_runs_give_the_same_figure_files_byte_for_byte(runs, tmp_path):
+    first, second = write_report(runs, tmp_path / "first"), write_report(runs, tmp_path / "second")
+    for one, other in zip(first.figures, second.figures, strict=True):
+        assert one.name == other.name and one.read_bytes() == other.read_bytes(), one.name
