@@ -49,6 +49,11 @@ class EmbeddingConfig(Section):
     MLP over the whole trajectory, its steps side by side (beyond the reference: fixed-length
     trajectories, which every env's datasets are, at a fraction of the LSTM's cost on a CPU;
     docs/gridworld.md measures it)."""
+    decoder: Literal["lstm", "mlp"] = "lstm"
+    """The trajectory decoder: the reference's LSTM cell, stepping from the real first step on its
+    own predictions, or an MLP from the first step and the latents to all the later steps at once
+    (beyond the reference, for fixed-length trajectories; a fraction of the LSTM's cost on a CPU;
+    docs/gridworld.md measures it). Samples of one step (pictures) always get an MLP."""
     encoder_dim: PositiveInt = 64
     """Hidden size of the trajectory encoder (each direction of the LSTM's)."""
     hidden_dim: PositiveInt = 64

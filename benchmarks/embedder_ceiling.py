@@ -14,6 +14,7 @@ x 8 samples of raw-cell trajectories):
 
     python benchmarks/embedder_ceiling.py
     python benchmarks/embedder_ceiling.py --repeats 40
+    python benchmarks/embedder_ceiling.py --set embedding.decoder=mlp   # a setting of the preset changed
 """
 
 from __future__ import annotations
@@ -35,9 +36,9 @@ from actgen.envs.gridworld.suite import SUITE
 THREADS = (1, 2)
 
 
-def trainer(folder: Path) -> EmbedderTrainer:
-    """The local preset's HVAE trainer over seed 1's training datasets, after one warm-up epoch."""
-    run = load_config("gridworld", "local", [], seed=1)
+def trainer(folder: Path, overrides: list[str]) -> EmbedderTrainer:
+    """The local preset's HVAE trainer (with `overrides`) over seed 1's training datasets, after one warm-up epoch."""
+    run = load_config("gridworld", "local", overrides, seed=1)
     splits = SUITE.splits(run)
     dataset = datasets.generate_datasets(run.gridworld.dataset, run.seed, folder / "datasets", progress=False)
     data = torch.from_numpy(dataset.gather(splits.train))
@@ -60,14 +61,15 @@ def batch_flops(trained: EmbedderTrainer) -> float:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeats", type=int, default=15, help="epochs timed per thread count (each of the preset's 4 batches)")
+    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a setting of the local preset (repeatable)")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as folder:
-        trained = trainer(Path(folder))
+        trained = trainer(Path(folder), args.set)
         flops = batch_flops(trained)
         batches = trained.config.epochs * trained.batches_per_epoch
         rows = trained.config.batch_actions * trained.config.samples_per_action
-        hidden = trained.model.decoder.cell.hidden_size
-        print(f"grid world local preset HVAE: {rows:,} trajectories a batch, {batches:,} batches; "
+        hidden = trained.config.hidden_dim
+        print(f"grid world local preset HVAE ({trained.config.decoder} decoder): {rows:,} trajectories a batch, {batches:,} batches; "
               f"{flops / 1e9:.2f} GFLOP a batch (forward and backward)")
         for threads in THREADS:
             torch.set_num_threads(threads)

@@ -63,22 +63,26 @@ def test_an_adopted_embedder_is_loaded_not_trained_again(source, tmp_path):
     run.adopt_embeddings(source.path)  # resuming the same run adopts nothing new
 
 
-def source_with_fingerprint(source: RunDir, path: Path, **embedding_settings) -> RunDir:
+def source_with_fingerprint(source: RunDir, path: Path, without: tuple[str, ...] = (), **embedding_settings) -> RunDir:
     """A copy of `source` whose embedder description says it was trained with `embedding_settings`
-    (as well as, or instead of, its own)."""
+    (as well as, or instead of, its own), and says nothing of the settings named in `without`."""
     shutil.copytree(source.path, path, symlinks=True)
     copy = RunDir(path)
     description = json.loads(copy.embedder_description.read_text())
     fingerprint = json.loads(description["fingerprint"])
     fingerprint["embedding"].update(embedding_settings)
+    for name in without:
+        del fingerprint["embedding"][name]
     description["fingerprint"] = json.dumps(fingerprint, sort_keys=True)
     copy.embedder_description.write_text(json.dumps(description))
     return copy
 
 
-def test_an_embedder_whose_fingerprint_still_holds_its_thread_count_is_loaded_not_trained_again(source, tmp_path):
-    """Embedders saved before 2026-12-24 wrote `embedding.torch_threads` into their fingerprint."""
-    older = source_with_fingerprint(source, tmp_path / "older", torch_threads=2)
+@pytest.mark.parametrize("without, settings", [((), {"torch_threads": 2}), (("decoder",), {})])
+def test_an_embedder_with_an_older_fingerprint_is_loaded_not_trained_again(source, tmp_path, without, settings):
+    """Embedders saved before 2026-12-24 wrote `embedding.torch_threads` into their fingerprint;
+    those saved before `embedding.decoder` existed (2026-12-24) say nothing of it."""
+    older = source_with_fingerprint(source, tmp_path / "older", without, **settings)
     run = prepared(tmp_path / "adopting")
     run.adopt_embeddings(older.path)
     table = build_embeddings(run.read_config(), get_suite("gridworld"), run.path, progress=False)
@@ -97,8 +101,9 @@ def test_an_adopted_embedder_trained_otherwise_is_refused_not_trained_again(sour
 
 
 def test_fingerprints_agree_on_what_the_embedder_learned_from():
-    current = json.dumps({"seed": 1, "embedding": {"action_dim": 8}, "env": {}}, sort_keys=True)
+    current = json.dumps({"seed": 1, "embedding": {"action_dim": 8, "decoder": "lstm"}, "env": {}}, sort_keys=True)
     assert same_embedder(json.dumps({"seed": 1, "embedding": {"action_dim": 8, "torch_threads": 2, "device": "cpu"}, "env": {}}), current)
+    assert not same_embedder(json.dumps({"seed": 1, "embedding": {"action_dim": 8}, "env": {}}), current.replace("lstm", "mlp"))
     assert not same_embedder(json.dumps({"seed": 1, "embedding": {"action_dim": 9}, "env": {}}), current)
     assert not same_embedder(json.dumps({"seed": 2, "embedding": {"action_dim": 8}, "env": {}}), current)
     assert not same_embedder(None, current)

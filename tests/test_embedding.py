@@ -13,7 +13,7 @@ from k_means_constrained import KMeansConstrained
 from actgen.config import EmbeddingConfig
 from actgen.embedding.clusters import equal_size_clusters
 from actgen.embedding.codecs import GaussianDisplacements, GaussianFeatures, GaussianMoves
-from actgen.embedding.hvae import ElboTerms, HierarchicalVAE, TrajectoryDecoder
+from actgen.embedding.hvae import ElboTerms, FlatTrajectoryDecoder, HierarchicalVAE, TrajectoryDecoder
 from actgen.embedding.networks import FlatTrajectoryEncoder, GaussianLayer
 from actgen.embedding.table import EmbeddingTable
 from actgen.embedding.train import EmbedderTrainer, kl_weight
@@ -33,17 +33,17 @@ def straight_line_datasets(seed: int = 0) -> torch.Tensor:
     return torch.from_numpy(starts + moves[:, None, None, :] * steps).float()
 
 
-def small_hvae(seed: int = 0, encoder: str = "lstm") -> HierarchicalVAE:
+def small_hvae(seed: int = 0, encoder: str = "lstm", decoder: str = "lstm") -> HierarchicalVAE:
     torch.manual_seed(seed)
     centre = np.full(2, (GRID - 1) / 2, dtype=np.float32)
     return HierarchicalVAE(GaussianFeatures(centre, centre), action_dim=4, instance_dim=4, encoder_dim=16, hidden_dim=16, statistic_dim=16,
-                           encoder=encoder, steps=STEPS)
+                           encoder=encoder, steps=STEPS, decoder=decoder)
 
 
-@pytest.mark.parametrize("optimizer, encoder", [("radam", "lstm"), ("adam", "lstm"), ("adam", "mlp")])
-def test_hvae_loss_falls_on_a_tiny_dataset(tmp_path, optimizer, encoder):
+@pytest.mark.parametrize("optimizer, encoder, decoder", [("radam", "lstm", "lstm"), ("adam", "lstm", "lstm"), ("adam", "mlp", "lstm"), ("adam", "mlp", "mlp")])
+def test_hvae_loss_falls_on_a_tiny_dataset(tmp_path, optimizer, encoder, decoder):
     data = straight_line_datasets()
-    model = small_hvae(encoder=encoder)
+    model = small_hvae(encoder=encoder, decoder=decoder)
     config = EmbeddingConfig(epochs=150, lr=5e-3, batch_actions=ACTIONS, samples_per_action=SAMPLES, action_dim=4, ema_decay=0.0,
                              optimizer=optimizer, kl_warmup_batches=50)
 
@@ -227,3 +227,39 @@ def test_a_decoder_that_predicts_changes_repeats_the_first_step_when_it_outputs_
         torch.nn.init.zeros_(decoder.out.bias)
         predictions = decoder(torch.randn(len(inputs), 3), inputs)
         torch.testing.assert_close(predictions, expected.expand(-1, STEPS - 1, -1))
+
+
+def gaussian_codec() -> GaussianFeatures:
+    centre = np.full(2, (GRID - 1) / 2, dtype=np.float32)
+    return GaussianFeatures(centre, centre)
+
+
+@torch.no_grad()
+def test_the_flat_decoder_adds_its_changes_up_from_the_first_step():
+    codec = gaussian_codec()
+    inputs = codec.inputs(straight_line_datasets()[0])  # [S, T, 2]
+    changes = torch.tensor([[1.0, -2.0], [0.5, 0.0], [0.0, 3.0], [-1.0, -1.0], [2.0, 0.25]])  # [T-1, 2]
+    for predicts_change, expected in ((True, inputs[:, :1] + changes.cumsum(dim=0)), (False, changes.expand(len(inputs), -1, -1))):
+        decoder = FlatTrajectoryDecoder(codec, condition_dim=3, hidden=8, steps=STEPS, predicts_change=predicts_change)
+        output = decoder.body[-1]
+        torch.nn.init.zeros_(output.weight)
+        output.bias.copy_(changes.flatten())
+        torch.testing.assert_close(decoder(torch.randn(len(inputs), 3), inputs), expected.expand(len(inputs), -1, -1))
+
+
+@torch.no_grad()
+def test_the_flat_decoder_reads_the_condition_and_the_first_step_only():
+    torch.manual_seed(0)
+    codec = gaussian_codec()
+    inputs = codec.inputs(straight_line_datasets()[0])
+    decoder = FlatTrajectoryDecoder(codec, condition_dim=3, hidden=8, steps=STEPS)
+    condition = torch.randn(len(inputs), 3)
+    predictions = decoder(condition, inputs)
+    assert predictions.shape == (len(inputs), STEPS - 1, 2)
+    later_changed = torch.cat([inputs[:, :1], inputs[:, 1:] + 5.0], dim=1)
+    torch.testing.assert_close(decoder(condition, later_changed), predictions)
+    first_changed = torch.cat([inputs[:, :1] + 5.0, inputs[:, 1:]], dim=1)
+    assert not torch.allclose(decoder(condition, first_changed), predictions)
+    assert not torch.allclose(decoder(condition + 1.0, inputs), predictions)
+    with pytest.raises(ValueError, match="predicts 6 steps, got 5"):
+        decoder(condition, inputs[:, :-1])

@@ -12,6 +12,9 @@ LEFT_OUT = frozenset({"epochs", "clusters", *EMBEDDING_PROGRESS_FIELDS, *HOW_RUN
 """Embedding settings an embedder does not depend on: its training length (so that it can be
 extended), the clusters made after it, how its training is saved, and where and on how many
 threads it ran (as `actgen.config.embedding_changes` leaves them out)."""
+ADDED_LATER = {"decoder": "lstm"}
+"""Embedding settings that joined after fingerprints were first written, with the value every
+embedder trained before them had."""
 
 
 def embedder_fingerprint(run: RunConfig, dataset: ActionDataset) -> str:
@@ -23,7 +26,8 @@ def embedder_fingerprint(run: RunConfig, dataset: ActionDataset) -> str:
 def same_embedder(saved: str | None, current: str) -> bool:
     """Whether a saved fingerprint says what `current` says. Fingerprints written before a setting
     joined LEFT_OUT still hold it (`embedding.torch_threads`, until 2026-12-24); it is dropped
-    before comparing, so that their embedders load and resume as they did."""
+    before comparing. Those written before a setting of ADDED_LATER existed lack it; it is read
+    as the value they were trained with. So their embedders load and resume as they did."""
     if saved is None:
         return False
     try:
@@ -32,5 +36,5 @@ def same_embedder(saved: str | None, current: str) -> bool:
         return saved == current
     if not isinstance(parsed, dict) or not isinstance(parsed.get("embedding"), dict):
         return saved == current
-    settings = {name: value for name, value in parsed["embedding"].items() if name not in LEFT_OUT}
+    settings = {**ADDED_LATER, **{name: value for name, value in parsed["embedding"].items() if name not in LEFT_OUT}}
     return json.dumps({**parsed, "embedding": settings}, sort_keys=True) == current

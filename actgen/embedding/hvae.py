@@ -5,7 +5,8 @@ For one action with dataset D = {x_1 .. x_S}:
   q(z | x, c)    the instance posterior of each sample, given the action latent;
   p(z | c)       the instance prior, given the action latent;
   p(x | z, c)    an autoregressive LSTM decoder that starts from the sample's real first state
-                 (for one-step samples, pictures, an MLP from z and c: `SampleDecoder`).
+                 (or an MLP from that state, z and c to all the later ones: `FlatTrajectoryDecoder`;
+                 for one-step samples, pictures, an MLP from z and c: `SampleDecoder`).
 The ELBO per action is  E_q(c|D)[ sum_x E_q(z|x,c) log p(x|z,c) - KL(q(z|x,c) || p(z|c)) ]
 - KL(q(c|D) || N(0, I)). An action's embedding is the mean of q(c | D) over its whole dataset.
 """
@@ -91,11 +92,50 @@ class SampleDecoder(nn.Module):
         return self.body(condition).unsqueeze(1)
 
 
-def make_decoder(codec: SampleCodec, condition_dim: int, hidden: int, predicts_change: bool = False) -> TrajectoryDecoder | SampleDecoder:
-    """The decoder that fits `codec`'s samples: autoregressive over steps, or one step from the condition."""
+class FlatTrajectoryDecoder(nn.Module):
+    """p(x | condition) of fixed-length trajectories in one pass: an MLP from the condition and the
+    trajectory's real first step to all the steps after it, side by side (`embedding.decoder =
+    "mlp"`, beyond the reference): a third of the grid world HVAE's FLOPs with the LSTM decoder's
+    steps (docs/gridworld.md), and no prediction read back.
+
+    With `predicts_change`, its outputs are the changes from step to step, added up from the first
+    step (each step is the one before plus its change, as in `TrajectoryDecoder`)."""
+
+    def __init__(self, codec: SampleCodec, condition_dim: int, hidden: int, steps: int, predicts_change: bool = False):
+        super().__init__()
+        self.predicts_change = predicts_change
+        self.steps = steps
+        self.features = codec.features
+        self.body = nn.Sequential(relu_linear(condition_dim + codec.features, hidden), nn.ReLU(), ResidualMLP(hidden, 2),
+                                  nn.Linear(hidden, (steps - 1) * codec.features))
+
+    def forward(self, condition: torch.Tensor, inputs: torch.Tensor) -> torch.Tensor:
+        """Predictions [N, T-1, features] of steps 1.. from conditions [N, C] and inputs [N, T, features]."""
+        if inputs.shape[1] != self.steps:
+            raise ValueError(f"the flat trajectory decoder predicts {self.steps} steps, got {inputs.shape[1]}")
+        first = inputs[:, 0]
+        prediction = self.body(torch.cat([condition, first], dim=-1)).unflatten(-1, (self.steps - 1, self.features))
+        if self.predicts_change:
+            prediction = first.unsqueeze(1) + prediction.cumsum(dim=1)
+        return prediction
+
+
+Decoder = TrajectoryDecoder | FlatTrajectoryDecoder | SampleDecoder
+
+
+def make_decoder(codec: SampleCodec, condition_dim: int, hidden: int, predicts_change: bool = False, kind: str = "lstm",
+                 steps: int | None = None) -> Decoder:
+    """The decoder that fits `codec`'s samples: one step from the condition, or the steps after
+    the first, autoregressive (`kind` "lstm") or in one pass ("mlp", which needs `steps`)."""
     if not codec.autoregressive:
         return SampleDecoder(codec, condition_dim, hidden)
-    return TrajectoryDecoder(codec, condition_dim, hidden, predicts_change)
+    if kind == "lstm":
+        return TrajectoryDecoder(codec, condition_dim, hidden, predicts_change)
+    if kind == "mlp":
+        if steps is None:
+            raise ValueError("the flat trajectory decoder needs the trajectories' length")
+        return FlatTrajectoryDecoder(codec, condition_dim, hidden, steps, predicts_change)
+    raise ValueError(f"unknown trajectory decoder {kind!r}")
 
 
 class StatisticNetwork(nn.Module):
@@ -130,7 +170,8 @@ class InstanceNetwork(nn.Module):
 
 class HierarchicalVAE(nn.Module):
     def __init__(self, codec: SampleCodec, action_dim: int, instance_dim: int, encoder_dim: int, hidden_dim: int, statistic_dim: int,
-                 latent_batch_norm: bool = False, decoder_predicts_change: bool = False, encoder: str = "lstm", steps: int | None = None):
+                 latent_batch_norm: bool = False, decoder_predicts_change: bool = False, encoder: str = "lstm", steps: int | None = None,
+                 decoder: str = "lstm"):
         super().__init__()
         self.codec = codec
         self.action_dim = action_dim
@@ -138,7 +179,7 @@ class HierarchicalVAE(nn.Module):
         self.statistic = StatisticNetwork(encoder_dim, statistic_dim, action_dim, latent_batch_norm)
         self.posterior = InstanceNetwork(encoder_dim + action_dim, hidden_dim, instance_dim, latent_batch_norm)
         self.prior = InstanceNetwork(action_dim, hidden_dim, instance_dim, latent_batch_norm)
-        self.decoder = make_decoder(codec, instance_dim + action_dim, hidden_dim, decoder_predicts_change)
+        self.decoder = make_decoder(codec, instance_dim + action_dim, hidden_dim, decoder_predicts_change, decoder, steps)
 
     def elbo_terms(self, raw: torch.Tensor, dataset_size: int | None = None) -> ElboTerms:
         """The ELBO of a batch of action datasets, raw [B actions, S samples, *sample shape], per sample.

@@ -140,8 +140,9 @@ def make_model(run: RunConfig, codec: SampleCodec, steps: int) -> torch.nn.Modul
     config = run.embedding
     if config.method == "hvae":
         return HierarchicalVAE(codec, config.action_dim, config.instance_dim, config.encoder_dim, config.hidden_dim, config.statistic_dim,
-                               config.latent_batch_norm, config.decoder_predicts_change, config.encoder, steps)
-    return TrajectoryVAE(codec, config.action_dim, config.encoder_dim, config.hidden_dim, config.decoder_predicts_change, config.encoder, steps)
+                               config.latent_batch_norm, config.decoder_predicts_change, config.encoder, steps, config.decoder)
+    return TrajectoryVAE(codec, config.action_dim, config.encoder_dim, config.hidden_dim, config.decoder_predicts_change, config.encoder, steps,
+                         config.decoder)
 
 
 def _save_model(model: torch.nn.Module, files: RunDir, description: dict[str, Any]) -> None:

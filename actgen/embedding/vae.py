@@ -17,12 +17,12 @@ from actgen.embedding.networks import gaussian_kl, make_encoder, reparameterise
 
 class TrajectoryVAE(nn.Module):
     def __init__(self, codec: SampleCodec, latent_dim: int, encoder_dim: int, hidden_dim: int, decoder_predicts_change: bool = False,
-                 encoder: str = "lstm", steps: int | None = None):
+                 encoder: str = "lstm", steps: int | None = None, decoder: str = "lstm"):
         super().__init__()
         self.codec = codec
         self.encoder = make_encoder(encoder, codec.features, encoder_dim, steps)
         self.posterior = nn.Linear(encoder_dim, 2 * latent_dim)
-        self.decoder = make_decoder(codec, latent_dim, hidden_dim, decoder_predicts_change)
+        self.decoder = make_decoder(codec, latent_dim, hidden_dim, decoder_predicts_change, decoder, steps)
 
     def elbo_terms(self, raw: torch.Tensor, dataset_size: int | None = None) -> ElboTerms:
         """The ELBO of a batch of samples, raw [N, *sample shape] (any mix of actions); every
