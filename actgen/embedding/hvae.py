@@ -95,8 +95,8 @@ class SampleDecoder(nn.Module):
 class FlatTrajectoryDecoder(nn.Module):
     """p(x | condition) of fixed-length trajectories in one pass: an MLP from the condition and the
     trajectory's real first step to all the steps after it, side by side (`embedding.decoder =
-    "mlp"`, beyond the reference): a third of the grid world HVAE's FLOPs with the LSTM decoder's
-    steps (docs/gridworld.md), and no prediction read back.
+    "mlp"`, beyond the reference). A grid-world HVAE batch costs a third of the FLOPs it costs
+    with `TrajectoryDecoder` (docs/gridworld.md, "A decoder in one pass"); no prediction is read back.
 
     With `predicts_change`, its outputs are the changes from step to step, added up from the first
     step (each step is the one before plus its change, as in `TrajectoryDecoder`)."""
