@@ -33,10 +33,14 @@ def straight_line_datasets(seed: int = 0) -> torch.Tensor:
     return torch.from_numpy(starts + moves[:, None, None, :] * steps).float()
 
 
+def gaussian_codec() -> GaussianFeatures:
+    centre = np.full(2, (GRID - 1) / 2, dtype=np.float32)
+    return GaussianFeatures(centre, centre)
+
+
 def small_hvae(seed: int = 0, encoder: str = "lstm", decoder: str = "lstm") -> HierarchicalVAE:
     torch.manual_seed(seed)
-    centre = np.full(2, (GRID - 1) / 2, dtype=np.float32)
-    return HierarchicalVAE(GaussianFeatures(centre, centre), action_dim=4, instance_dim=4, encoder_dim=16, hidden_dim=16, statistic_dim=16,
+    return HierarchicalVAE(gaussian_codec(), action_dim=4, instance_dim=4, encoder_dim=16, hidden_dim=16, statistic_dim=16,
                            encoder=encoder, steps=STEPS, decoder=decoder)
 
 
@@ -218,8 +222,7 @@ def test_the_latents_batch_norm_standardises_the_whole_output_but_not_each_dimen
 
 @torch.no_grad()
 def test_a_decoder_that_predicts_changes_repeats_the_first_step_when_it_outputs_nothing():
-    centre = np.full(2, (GRID - 1) / 2, dtype=np.float32)
-    codec = GaussianFeatures(centre, centre)
+    codec = gaussian_codec()
     inputs = codec.inputs(straight_line_datasets()[0])  # [S, T, 2]
     for predicts_change, expected in ((True, inputs[:, :1]), (False, torch.zeros_like(inputs[:, :1]))):
         decoder = TrajectoryDecoder(codec, condition_dim=3, hidden=8, predicts_change=predicts_change)
@@ -227,11 +230,6 @@ def test_a_decoder_that_predicts_changes_repeats_the_first_step_when_it_outputs_
         torch.nn.init.zeros_(decoder.out.bias)
         predictions = decoder(torch.randn(len(inputs), 3), inputs)
         torch.testing.assert_close(predictions, expected.expand(-1, STEPS - 1, -1))
-
-
-def gaussian_codec() -> GaussianFeatures:
-    centre = np.full(2, (GRID - 1) / 2, dtype=np.float32)
-    return GaussianFeatures(centre, centre)
 
 
 @torch.no_grad()
