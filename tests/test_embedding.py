@@ -62,6 +62,26 @@ def test_hvae_loss_falls_on_a_tiny_dataset(tmp_path, optimizer, encoder, decoder
     assert after < 0.5 * before, (before, after)  # 101 -> 46 here
 
 
+def test_the_trainers_adam_and_clamp_give_the_per_tensor_loops_weights_bit_for_bit(tmp_path):
+    """The trainer clamps and steps Adam over all parameters at once (foreach); 40 steps of that and of
+    torch's per-tensor loops, on two copies of one HVAE with the same batches and noise, end on equal weights."""
+    data = straight_line_datasets()
+    config = EmbeddingConfig(lr=5e-3, batch_actions=ACTIONS, samples_per_action=SAMPLES, action_dim=4, optimizer="adam", grad_clamp=0.01)
+    per_tensor, together = small_hvae(), small_hvae()
+    trainer = EmbedderTrainer(together, data, config, hierarchical=True, seed=0, checkpoint=tmp_path / "c.pt", fingerprint="test")
+    assert trainer.optimizer.defaults["foreach"] is True
+    loop = torch.optim.Adam(per_tensor.parameters(), lr=config.lr, foreach=False)
+    for step in range(40):
+        for model, optimizer, foreach in ((per_tensor, loop, False), (together, trainer.optimizer, True)):
+            torch.manual_seed(step)
+            optimizer.zero_grad(set_to_none=True)
+            model.elbo_terms(data).loss().backward()
+            torch.nn.utils.clip_grad_value_(model.parameters(), config.grad_clamp, foreach=foreach)
+            optimizer.step()
+    assert all(torch.equal(a, b) for a, b in zip(per_tensor.parameters(), together.parameters(), strict=True))
+    assert not any(torch.equal(a, b) for a, b in zip(together.parameters(), small_hvae().parameters(), strict=True))  # they trained
+
+
 def test_a_hierarchical_batch_holds_distinct_samples_of_each_chosen_action_only(tmp_path):
     """Each sample is labelled (action, sample index): a batch item is `samples_per_action`
     different samples of one action, and over many batches every sample of it is drawn."""

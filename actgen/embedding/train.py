@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import time
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 
 import torch
@@ -32,7 +33,12 @@ class TrainingReport:
     kl_instance: float
 
 
-OPTIMIZERS = {"radam": torch.optim.RAdam, "adam": torch.optim.Adam}
+# Adam steps all parameters at once (foreach: one kernel per operation, not one per tensor), which on
+# the CPU does the same float operations in the same order: the same weights bit for bit
+# (tests/test_embedding.py), the clamp and step of the grid world's 73 tensors in 1.3-1.45 ms
+# against 1.7-1.8 ms (one thread; 1-2% of a batch). RAdam's foreach kernel rounds differently
+# from its loop, so it keeps the loop, and the embeddings its presets have been scored with.
+OPTIMIZERS = {"radam": partial(torch.optim.RAdam, foreach=False), "adam": partial(torch.optim.Adam, foreach=True)}
 
 
 def check_batches_fit(config: EmbeddingConfig, train_actions: int, samples_per_action: int) -> None:
@@ -128,7 +134,7 @@ class EmbedderTrainer:
             beta = kl_weight(self.epoch * self.batches_per_epoch + batch, self.config.kl_warmup_batches)
             self.optimizer.zero_grad(set_to_none=True)
             terms.loss(weight, beta).backward()
-            nn.utils.clip_grad_value_(self.model.parameters(), self.config.grad_clamp)
+            nn.utils.clip_grad_value_(self.model.parameters(), self.config.grad_clamp, foreach=True)
             self.optimizer.step()
             if self.average is not None:
                 self.average.update_parameters(self.model)
