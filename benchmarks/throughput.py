@@ -191,7 +191,7 @@ def main() -> None:
     in_process = results["in-process, 2 actors"].steps_per_second
     print()
     for label in ("sync, 2 actors", "distributed, 2 actors", "distributed, 1 actor"):
-        print(f"bus cost, {label:22s} against in-process: {1 - results[label].steps_per_second / in_process:+6.1%} of the steps/s")
+        print(f"{label:22s} against in-process: {results[label].steps_per_second / in_process - 1:+6.1%} steps/s")
     print("delivery: learner's publish to the observer's subscriber; pickup: to an actor adopting it between rollouts;")
     print("other cores: CPU time of processes outside this benchmark during the run, in cores")
 
